@@ -237,6 +237,16 @@ struct ConditionArgs {
     /// Hold the fuel fraction (no burn).
     #[arg(long)]
     hold_fuel: bool,
+    /// Fly the flight control system (baseline law and BFF suppression) `on` or `off`
+    /// (default: the vehicle file's `[fcs] enabled`).
+    #[arg(long, value_enum)]
+    fcs: Option<OnOffArg>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum OnOffArg {
+    On,
+    Off,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -539,6 +549,9 @@ fn build_sim(c: &ConditionArgs) -> Result<(VehicleConfig, Sim)> {
         opts.elastic_modes = xflex::rt::cli::parse_elastic_modes(e)?;
     }
     opts.hold_fuel |= c.hold_fuel;
+    if let Some(f) = c.fcs {
+        opts.fcs = f == OnOffArg::On;
+    }
     if c.keas.is_some() || c.fuel.is_some() || c.alt_ft.is_some() {
         let (mut eas, mut alt, mut fuel) = match cfg.start {
             StartCondition::Trim {
@@ -581,6 +594,11 @@ fn metadata(cfg: &VehicleConfig, c: &ConditionArgs) -> std::collections::BTreeMa
     m.insert("seed".into(), c.seed.unwrap_or(cfg.seed).to_string());
     m.insert("noise".into(), (!c.no_noise && cfg.noise).to_string());
     m.insert("version".into(), env!("CARGO_PKG_VERSION").into());
+    let fcs_on = match c.fcs {
+        Some(f) => f == OnOffArg::On,
+        None => cfg.fcs.as_ref().is_some_and(|f| f.enabled),
+    };
+    m.insert("fcs".into(), if fcs_on { "on" } else { "off" }.into());
     // The trim start condition, so `xflex gap` can rebuild the model where the flight began.
     if let StartCondition::Trim {
         eas_mps,
