@@ -5,10 +5,17 @@
 //! ```text
 //! y  = sum_i w_i m_i                         sensor blend (measured outputs, SI units)
 //! yf = H(z) y                                washout -> lead-lags -> low-pass -> notches (Tustin)
-//! u  = clamp(K s(qbar) yf, +-limit)          symmetric flap command, rad
+//! u  = clamp(K(qbar, fuel) yf, +-limit)      symmetric flap command, rad
 //! delta_j = g_j u                            to each surface j of the mix (symmetric: equal g_j)
-//! s(qbar) = clamp((q_design / qbar)^n, 0.25, 4)   dynamic-pressure gain schedule
 //! ```
+//!
+//! **Schedule** ([`BffSchedule`]): the gain `K` is a table in dynamic pressure and fuel fraction
+//! (bilinear, clamped at the table's edges), and the lead-lag's zero and pole are tables in fuel
+//! (linear, clamped). Both are known in flight: `qbar` from the air data the baseline law already
+//! reads, the fuel fraction from the fuel system ([`BffLaw::set_fuel_fraction`]). Fuel moves the
+//! BFF frequency (1.0 Hz full to 2.0 Hz empty at the BFF speed) and with it the phase the loop
+//! needs, which is why the lead is scheduled with it. Fuel changes slowly (minutes), so the lead's
+//! coefficients are retuned in place, keeping the filter state.
 //!
 //! Every section is kept as its continuous prototype `(n0 + n1 s + n2 s^2)/(d0 + d1 s + d2 s^2)`
 //! ([`Section`]) so the linear analysis ([`crate::fcs::bff_analysis`]) closes the loop with the
@@ -28,8 +35,21 @@ use serde::Deserialize;
 use super::filters::Biquad;
 use crate::config::{check_positive, check_range, ConfigError};
 
-/// Most filter sections the law runs (washout, two lead-lags, low-pass, four notches).
-pub const MAX_SECTIONS: usize = 8;
+/// Most filter sections the law runs (washout, lead-lag, low-pass, four notches).
+pub const MAX_SECTIONS: usize = 7;
+
+/// Position of the fuel-scheduled lead-lag in the chain.
+pub const LEAD_SECTION: usize = 1;
+
+/// First-order lead-lag `(1 + s/wz)/(1 + s/wp)`, pre-warped at the geometric mean.
+fn lead_section(zero_hz: f64, pole_hz: f64) -> Section {
+    let (wz, wp) = (2.0 * PI * zero_hz, 2.0 * PI * pole_hz);
+    Section {
+        num: [1.0, 1.0 / wz, 0.0],
+        den: [1.0, 1.0 / wp, 0.0],
+        warp_radps: (wz * wp).sqrt(),
+    }
+}
 
 /// `[fcs.bff]` as written in the vehicle file.
 #[derive(Debug, Clone, Deserialize)]
@@ -43,19 +63,13 @@ pub struct BffParams {
     /// Surface mix: actuator name -> deflection per unit of the flap command (symmetric: equal
     /// weights left and right).
     pub surfaces: BTreeMap<String, f64>,
-    /// Loop gain at the design dynamic pressure, rad of flap command per unit of blended signal.
-    pub gain: f64,
-    /// Dynamic pressure the gain is designed at, Pa.
-    pub design_dynamic_pressure_pa: f64,
-    /// Schedule exponent n: gain x (q_design / q)^n (0: no schedule; negative: the gain grows
-    /// with dynamic pressure, as the BFF instability does).
-    pub schedule_exponent: f64,
     /// Washout (first-order high-pass) corner, Hz: keeps the law off the rigid-body trim and the
     /// pilot's manoeuvres.
     pub washout_hz: f64,
-    /// Lead-lag sections `[[zero_hz, pole_hz], ...]` (phase lead at the BFF frequency).
-    #[serde(default)]
-    pub lead_lag_hz: Vec<[f64; 2]>,
+    /// Fuel fraction the law assumes until the fuel system tells it ([`BffLaw::set_fuel_fraction`]).
+    pub default_fuel_fraction: f64,
+    /// Gain and lead schedule in dynamic pressure and fuel.
+    pub schedule: BffSchedule,
     /// Second-order low-pass corner, Hz (roll-off before the higher elastic modes).
     pub low_pass_hz: f64,
     /// Low-pass damping ratio.
@@ -65,6 +79,134 @@ pub struct BffParams {
     pub notches: Vec<[f64; 3]>,
     /// Authority limit on the flap command, deg.
     pub limit_deg: f64,
+}
+
+/// `[fcs.bff.schedule]`: the gain table in (fuel, dynamic pressure) and the lead-lag in fuel.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BffSchedule {
+    /// Fuel-fraction breakpoints, ascending, in 0..1.
+    pub fuel: Vec<f64>,
+    /// Dynamic-pressure breakpoints, Pa, ascending.
+    pub dynamic_pressure_pa: Vec<f64>,
+    /// Gain, rad of flap command per unit of blended signal: one row per fuel breakpoint, one
+    /// column per dynamic-pressure breakpoint.
+    pub gain: Vec<Vec<f64>>,
+    /// Lead-lag zero, Hz, per fuel breakpoint.
+    pub lead_zero_hz: Vec<f64>,
+    /// Lead-lag pole, Hz, per fuel breakpoint.
+    pub lead_pole_hz: Vec<f64>,
+}
+
+/// Index and weight of `x` on ascending breakpoints `bp` (clamped at the ends).
+fn locate(bp: &[f64], x: f64) -> (usize, f64) {
+    if bp.len() < 2 || x <= bp[0] {
+        return (0, 0.0);
+    }
+    let last = bp.len() - 1;
+    if x >= bp[last] {
+        return (last - 1, 1.0);
+    }
+    let i = bp
+        .partition_point(|&b| b <= x)
+        .saturating_sub(1)
+        .min(last - 1);
+    (i, (x - bp[i]) / (bp[i + 1] - bp[i]))
+}
+
+fn lerp_at(bp: &[f64], v: &[f64], x: f64) -> f64 {
+    if v.len() == 1 {
+        return v[0];
+    }
+    let (i, t) = locate(bp, x);
+    v[i] + t * (v[i + 1] - v[i])
+}
+
+impl BffSchedule {
+    /// Gain at dynamic pressure `qbar_pa` and fuel fraction `fuel` (bilinear, clamped).
+    pub fn gain_at(&self, qbar_pa: f64, fuel: f64) -> f64 {
+        let (i, t) = locate(&self.fuel, fuel);
+        let row = |r: usize| lerp_at(&self.dynamic_pressure_pa, &self.gain[r], qbar_pa);
+        if self.fuel.len() == 1 {
+            return row(0);
+        }
+        row(i) + t * (row(i + 1) - row(i))
+    }
+
+    /// Lead-lag `(zero_hz, pole_hz)` at fuel fraction `fuel` (linear, clamped).
+    pub fn lead_at(&self, fuel: f64) -> (f64, f64) {
+        (
+            lerp_at(&self.fuel, &self.lead_zero_hz, fuel),
+            lerp_at(&self.fuel, &self.lead_pole_hz, fuel),
+        )
+    }
+
+    fn validate(&self, prefix: &str, nyq: f64) -> Result<(), ConfigError> {
+        let k = |n: &str| format!("{prefix}.{n}");
+        let ascending = |key: &str, v: &[f64]| -> Result<(), ConfigError> {
+            if v.is_empty() {
+                return Err(ConfigError::new(k(key), "needs at least one breakpoint"));
+            }
+            if v.windows(2).any(|w| w[1] <= w[0]) || v.iter().any(|x| !x.is_finite()) {
+                return Err(ConfigError::new(
+                    k(key),
+                    "breakpoints must be finite and strictly ascending",
+                ));
+            }
+            Ok(())
+        };
+        ascending("fuel", &self.fuel)?;
+        for (i, f) in self.fuel.iter().enumerate() {
+            check_range(&format!("{prefix}.fuel[{i}]"), *f, 0.0, 1.0)?;
+        }
+        ascending("dynamic_pressure_pa", &self.dynamic_pressure_pa)?;
+        for (i, q) in self.dynamic_pressure_pa.iter().enumerate() {
+            check_positive(&format!("{prefix}.dynamic_pressure_pa[{i}]"), *q, 1e6)?;
+        }
+        let nf = self.fuel.len();
+        let nq = self.dynamic_pressure_pa.len();
+        if self.gain.len() != nf {
+            return Err(ConfigError::new(
+                k("gain"),
+                format!(
+                    "needs one row per fuel breakpoint ({nf}), got {}",
+                    self.gain.len()
+                ),
+            ));
+        }
+        for (i, row) in self.gain.iter().enumerate() {
+            if row.len() != nq {
+                return Err(ConfigError::new(
+                    format!("{prefix}.gain[{i}]"),
+                    format!(
+                        "needs one value per dynamic-pressure breakpoint ({nq}), got {}",
+                        row.len()
+                    ),
+                ));
+            }
+            for (j, g) in row.iter().enumerate() {
+                check_range(&format!("{prefix}.gain[{i}][{j}]"), *g, -100.0, 100.0)?;
+            }
+        }
+        for (key, v) in [
+            ("lead_zero_hz", &self.lead_zero_hz),
+            ("lead_pole_hz", &self.lead_pole_hz),
+        ] {
+            if v.len() != nf {
+                return Err(ConfigError::new(
+                    k(key),
+                    format!(
+                        "needs one value per fuel breakpoint ({nf}), got {}",
+                        v.len()
+                    ),
+                ));
+            }
+            for (i, x) in v.iter().enumerate() {
+                check_positive(&format!("{prefix}.{key}[{i}]"), *x, nyq)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// One filter section as its continuous prototype and the frequency it is pre-warped at.
@@ -107,21 +249,14 @@ impl BffParams {
         for (n, w) in &self.surfaces {
             check_range(&format!("{prefix}.surfaces.{n}"), *w, -10.0, 10.0)?;
         }
-        check_range(&k("gain"), self.gain, -100.0, 100.0)?;
-        check_positive(
-            &k("design_dynamic_pressure_pa"),
-            self.design_dynamic_pressure_pa,
-            1e6,
-        )?;
-        check_range(&k("schedule_exponent"), self.schedule_exponent, -2.0, 2.0)?;
         check_positive(&k("washout_hz"), self.washout_hz, nyq)?;
-        for (i, ll) in self.lead_lag_hz.iter().enumerate() {
-            check_positive(&format!("{prefix}.lead_lag_hz[{i}][0]"), ll[0], nyq)?;
-            check_positive(&format!("{prefix}.lead_lag_hz[{i}][1]"), ll[1], nyq)?;
-        }
-        if self.lead_lag_hz.len() > 2 {
-            return Err(ConfigError::new(k("lead_lag_hz"), "at most 2 sections"));
-        }
+        check_range(
+            &k("default_fuel_fraction"),
+            self.default_fuel_fraction,
+            0.0,
+            1.0,
+        )?;
+        self.schedule.validate(&k("schedule"), nyq)?;
         check_positive(&k("low_pass_hz"), self.low_pass_hz, nyq)?;
         check_positive(&k("low_pass_zeta"), self.low_pass_zeta, 2.0)?;
         if self.notches.len() > 4 {
@@ -136,8 +271,9 @@ impl BffParams {
         Ok(())
     }
 
-    /// The filter sections in signal order: washout, lead-lags, low-pass, notches.
-    pub fn sections(&self) -> Vec<Section> {
+    /// The filter sections at fuel fraction `fuel`, in signal order: washout, lead-lag (index
+    /// [`LEAD_SECTION`]), low-pass, notches.
+    pub fn sections_at(&self, fuel: f64) -> Vec<Section> {
         let w = |hz: f64| 2.0 * PI * hz;
         let mut out = Vec::with_capacity(MAX_SECTIONS);
         let a = w(self.washout_hz);
@@ -147,14 +283,8 @@ impl BffParams {
             den: [a, 1.0, 0.0],
             warp_radps: a,
         });
-        for ll in &self.lead_lag_hz {
-            let (wz, wp) = (w(ll[0]), w(ll[1]));
-            out.push(Section {
-                num: [1.0, 1.0 / wz, 0.0],
-                den: [1.0, 1.0 / wp, 0.0],
-                warp_radps: (wz * wp).sqrt(),
-            });
-        }
+        let (z, p) = self.schedule.lead_at(fuel);
+        out.push(lead_section(z, p));
         let wl = w(self.low_pass_hz);
         out.push(Section {
             num: [wl * wl, 0.0, 0.0],
@@ -172,14 +302,9 @@ impl BffParams {
         out
     }
 
-    /// Gain schedule factor at dynamic pressure `qbar_pa`.
-    pub fn schedule(&self, qbar_pa: f64) -> f64 {
-        if self.schedule_exponent == 0.0 {
-            return 1.0;
-        }
-        (self.design_dynamic_pressure_pa / qbar_pa.max(1.0))
-            .powf(self.schedule_exponent)
-            .clamp(0.25, 4.0)
+    /// Loop gain at dynamic pressure `qbar_pa` and fuel fraction `fuel` (the schedule's table).
+    pub fn gain_at(&self, qbar_pa: f64, fuel: f64) -> f64 {
+        self.schedule.gain_at(qbar_pa, fuel)
     }
 
     /// Sensor blend as `(index, weight)` into `sensor_names`; errors name the unknown sensor.
@@ -242,6 +367,8 @@ pub struct BffLaw {
     off: bool,
     needs_reset: bool,
     command_rad: f64,
+    fuel: f64,
+    dt_s: f64,
 }
 
 impl BffLaw {
@@ -253,7 +380,8 @@ impl BffLaw {
         actuator_names: &[String],
         dt_s: f64,
     ) -> Result<Self, ConfigError> {
-        let sections = params.sections();
+        let fuel = params.default_fuel_fraction;
+        let sections = params.sections_at(fuel);
         if sections.len() > MAX_SECTIONS {
             return Err(ConfigError::new("fcs.bff", "too many filter sections"));
         }
@@ -271,7 +399,33 @@ impl BffLaw {
             off: false,
             needs_reset: true,
             command_rad: 0.0,
+            fuel,
+            dt_s,
         })
+    }
+
+    /// Tells the law the fuel fraction (from the fuel system): the gain and the lead-lag follow
+    /// it. The lead's coefficients are retuned in place (state kept) when the fuel has moved by
+    /// more than 1e-4 since the last retune: fuel changes over minutes, so the retune is
+    /// quasi-static (a 1e-4 step moves the lead's corners by < 0.01 %).
+    pub fn set_fuel_fraction(&mut self, fuel: f64) {
+        if !fuel.is_finite() {
+            return;
+        }
+        let fuel = fuel.clamp(0.0, 1.0);
+        if (fuel - self.fuel).abs() <= 1e-4 {
+            return;
+        }
+        self.fuel = fuel;
+        let (z, p) = self.params.schedule.lead_at(fuel);
+        let s = lead_section(z, p);
+        let fresh = Biquad::from_continuous(s.num, s.den, self.dt_s, s.warp_radps);
+        self.chain[LEAD_SECTION].retune(&fresh);
+    }
+
+    /// The fuel fraction the law is scheduled on.
+    pub fn fuel_fraction(&self) -> f64 {
+        self.fuel
     }
 
     /// The parameters it was built from.
@@ -354,21 +508,20 @@ impl BffLaw {
         let yf = self.chain[..self.n_sections]
             .iter_mut()
             .fold(y, |x, s| s.step(x));
-        let u = self.params.gain * self.params.schedule(qbar_pa) * yf;
+        let u = self.params.gain_at(qbar_pa, self.fuel) * yf;
         self.command_rad = u.clamp(-self.limit_rad, self.limit_rad);
         self.command_rad
     }
 
-    /// Discrete frequency response of the filter chain times the gain at `qbar_pa` (no limit), at
-    /// `freq_hz` for update period `dt_s`.
+    /// Discrete frequency response of the filter chain times the gain at `qbar_pa` and the law's
+    /// fuel fraction (no limit), at `freq_hz` for update period `dt_s`.
     pub fn discrete_response(
         &self,
         freq_hz: f64,
         dt_s: f64,
         qbar_pa: f64,
     ) -> num_complex::Complex64 {
-        let mut h =
-            num_complex::Complex64::new(self.params.gain * self.params.schedule(qbar_pa), 0.0);
+        let mut h = num_complex::Complex64::new(self.params.gain_at(qbar_pa, self.fuel), 0.0);
         for s in &self.chain[..self.n_sections] {
             let (m, p) = s.response(freq_hz, dt_s);
             h *= num_complex::Complex64::from_polar(m, p);

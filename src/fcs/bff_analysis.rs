@@ -93,16 +93,17 @@ pub fn pade2(tau_s: f64) -> StateSpace {
     })
 }
 
-/// The scalar law `K s(q) H(s) [e^{-s tau}]` (one input, the blend; one output, the flap command).
-pub fn law_siso(p: &BffParams, qbar_pa: f64, delay_s: f64) -> StateSpace {
+/// The scalar law `K(q, fuel) H_fuel(s) [e^{-s tau}]` (one input, the blend; one output, the flap
+/// command), scheduled at dynamic pressure `qbar_pa` and fuel fraction `fuel`.
+pub fn law_siso(p: &BffParams, qbar_pa: f64, fuel: f64, delay_s: f64) -> StateSpace {
     let mut ss = StateSpace::unnamed(
         DMatrix::zeros(0, 0),
         DMatrix::zeros(0, 1),
         DMatrix::zeros(1, 0),
-        DMatrix::from_element(1, 1, p.gain * p.schedule(qbar_pa)),
+        DMatrix::from_element(1, 1, p.gain_at(qbar_pa, fuel)),
     )
     .expect("gain");
-    for s in p.sections() {
+    for s in p.sections_at(fuel) {
         ss = ss.series(&section_ss(&s)).expect("siso series");
     }
     if delay_s > 0.0 {
@@ -111,18 +112,20 @@ pub fn law_siso(p: &BffParams, qbar_pa: f64, delay_s: f64) -> StateSpace {
     ss
 }
 
-/// The law as a 22-sensor -> 12-command state space at dynamic pressure `qbar_pa` with sampling
-/// delay `delay_s` (see the module doc). Errors name an unknown sensor or surface.
+/// The law as a 22-sensor -> 12-command state space at dynamic pressure `qbar_pa` and fuel
+/// fraction `fuel` with sampling delay `delay_s` (see the module doc). Errors name an unknown
+/// sensor or surface.
 pub fn law_state_space(
     p: &BffParams,
     sensor_names: &[String],
     actuator_names: &[String],
     qbar_pa: f64,
+    fuel: f64,
     delay_s: f64,
 ) -> Result<StateSpace, crate::config::ConfigError> {
     let blend = p.resolve_sensors("fcs.bff", sensor_names)?;
     let mix = p.resolve_surfaces("fcs.bff", actuator_names)?;
-    let k = law_siso(p, qbar_pa, delay_s);
+    let k = law_siso(p, qbar_pa, fuel, delay_s);
     let mut brow = DMatrix::zeros(1, sensor_names.len());
     for (i, w) in blend {
         brow[(0, i)] += w;
@@ -511,6 +514,7 @@ impl LoopAtCondition {
             &plant.output_names,
             &plant.input_names,
             m.dynamic_pressure_pa,
+            fuel,
             delay_s,
         )?;
         let mut blend = DMatrix::zeros(1, plant.n_outputs());
@@ -522,7 +526,7 @@ impl LoopAtCondition {
             mix[(j, 0)] += w;
         }
         Ok(Self {
-            law_siso: law_siso(p, m.dynamic_pressure_pa, delay_s),
+            law_siso: law_siso(p, m.dynamic_pressure_pa, fuel, delay_s),
             blend,
             mix,
             plant,
@@ -806,4 +810,240 @@ pub fn flutter_sweep(
         open_loop_flutter_keas,
         closed_loop_flutter_keas,
     })
+}
+
+/// MIL-F-9490D §3.1.3.6 single-loop stability margins for a flight control loop (modes above
+/// 0.06 Hz, below the limit speed): gain margin, dB (both ways for an open-loop-unstable loop).
+pub const MIL_GAIN_MARGIN_DB: f64 = 6.0;
+/// MIL-F-9490D phase margin, deg.
+pub const MIL_PHASE_MARGIN_DEG: f64 = 45.0;
+
+/// One row of the margins table: the loop at `ratio` x the open-loop BFF speed at `fuel`.
+#[derive(Debug, Clone, Serialize)]
+pub struct MarginRow {
+    /// Fuel fraction.
+    pub fuel: f64,
+    /// Open-loop BFF speed at this fuel, KEAS.
+    pub bff_keas: f64,
+    /// Speed as a multiple of `bff_keas`.
+    pub ratio: f64,
+    /// Speed, KEAS.
+    pub keas: f64,
+    /// Dynamic pressure, Pa.
+    pub dynamic_pressure_pa: f64,
+    /// Scheduled gain there.
+    pub gain: f64,
+    /// Scheduled lead-lag (zero, pole), Hz.
+    pub lead_hz: (f64, f64),
+    /// Lower gain margin, dB (`None`: no lower crossing, the open loop is stable).
+    pub gain_margin_lower_db: Option<f64>,
+    /// Upper gain margin, dB.
+    pub gain_margin_upper_db: Option<f64>,
+    /// Smallest |phase margin| over the unity-gain crossings, deg (signed).
+    pub phase_margin_deg: Option<f64>,
+    /// Frequency of that crossing, Hz.
+    pub phase_margin_freq_hz: Option<f64>,
+    /// Closed-loop flutter-band root (largest real part above the flutter frequency floor).
+    pub closed_loop_root: [f64; 2],
+    /// Nyquist's closed-loop right-half-plane count equals the eigenvalues'.
+    pub nyquist_agrees: bool,
+    /// Meets MIL-F-9490D 6 dB / 45 deg.
+    pub meets_mil: bool,
+}
+
+/// Margins of the loop at one condition as a table row (Nyquist margins, closed-loop roots).
+pub fn margin_row(lc: &LoopAtCondition, bff_keas: f64, p: &BffParams) -> anyhow::Result<MarginRow> {
+    let ol = lc.open_loop_eigenvalues()?;
+    let cl = lc.closed_loop_eigenvalues(1.0)?;
+    let ny = nyquist(&lc.broken_loop());
+    let db = |g: f64| 20.0 * g.log10();
+    let pm = ny.phase_crossings.iter().min_by(|a, b| {
+        a.phase_margin_deg
+            .abs()
+            .total_cmp(&b.phase_margin_deg.abs())
+    });
+    let lo = ny.gain_margin_lower.map(db);
+    let up = ny.gain_margin_upper.map(db);
+    let crit = flutter_growth(&cl);
+    // No crossing means an infinite margin that way (no lower crossing: the open loop is stable;
+    // no unity-gain crossing: |L| < 1 everywhere).
+    let meets_mil = crit.re < 0.0
+        && lo.is_none_or(|l| l <= -MIL_GAIN_MARGIN_DB)
+        && up.is_none_or(|u| u >= MIL_GAIN_MARGIN_DB)
+        && pm.is_none_or(|c| c.phase_margin_deg.abs() >= MIL_PHASE_MARGIN_DEG);
+    Ok(MarginRow {
+        fuel: lc.fuel,
+        bff_keas,
+        ratio: lc.keas / bff_keas,
+        keas: lc.keas,
+        dynamic_pressure_pa: lc.qbar_pa,
+        gain: p.gain_at(lc.qbar_pa, lc.fuel),
+        lead_hz: p.schedule.lead_at(lc.fuel),
+        gain_margin_lower_db: lo,
+        gain_margin_upper_db: up,
+        phase_margin_deg: pm.map(|c| c.phase_margin_deg),
+        phase_margin_freq_hz: pm.map(|c| c.freq_hz),
+        closed_loop_root: [crit.re, crit.im],
+        nyquist_agrees: count_unstable(&ol) as i64 - ny.encirclements_ccw
+            == count_unstable(&cl) as i64,
+        meets_mil,
+    })
+}
+
+/// Closed-loop flutter speed at `fuel`: from `from_keas` (stable) upward in steps of
+/// `step_kt` to `max_keas`, bisected to `tol_kt`; `None` if stable throughout.
+#[allow(clippy::too_many_arguments)]
+pub fn closed_loop_flutter_keas(
+    v: &VehicleConfig,
+    ae: &X56Aeroelastic,
+    p: &BffParams,
+    fuel: f64,
+    alt_m: f64,
+    from_keas: f64,
+    max_keas: f64,
+    step_kt: f64,
+    delay_s: f64,
+    tol_kt: f64,
+) -> anyhow::Result<Option<f64>> {
+    let mut g = |k: f64| -> anyhow::Result<f64> {
+        let lc = LoopAtCondition::build(v, ae, p, k, alt_m, fuel, delay_s)?;
+        Ok(flutter_growth(&lc.closed_loop_eigenvalues(1.0)?).re)
+    };
+    let mut lo = from_keas;
+    if g(lo)? > 0.0 {
+        return Ok(Some(lo));
+    }
+    while lo < max_keas {
+        let hi = (lo + step_kt).min(max_keas);
+        if g(hi)? > 0.0 {
+            return Ok(Some(bisect_speed(lo, hi, tol_kt, &mut g)?));
+        }
+        lo = hi;
+    }
+    Ok(None)
+}
+
+/// Describing function of freeplay (backlash) of half-width `half_width` (total dead band
+/// `2 half_width`) driven by a sinusoid of amplitude `amplitude` (Gelb & Vander Velde,
+/// *Multiple-Input Describing Functions*, 1968, backlash element): with `d = 2 b / A`,
+/// `Re N = 1/2 + [asin(1 - d) + (1 - d) sqrt(1 - (1 - d)^2)] / pi`,
+/// `Im N = -(4 b / (pi A)) (1 - b / A)`; `N = 0` for `A <= b` (the output never moves).
+pub fn backlash_describing_function(amplitude: f64, half_width: f64) -> Complex64 {
+    if half_width <= 0.0 {
+        return Complex64::new(1.0, 0.0);
+    }
+    if amplitude <= half_width {
+        return Complex64::new(0.0, 0.0);
+    }
+    let x = 1.0 - 2.0 * half_width / amplitude;
+    let re = 0.5 + (x.asin() + x * (1.0 - x * x).max(0.0).sqrt()) / std::f64::consts::PI;
+    let im =
+        -(4.0 * half_width / (std::f64::consts::PI * amplitude)) * (1.0 - half_width / amplitude);
+    Complex64::new(re, im)
+}
+
+/// A freeplay limit cycle predicted by the describing function.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct LimitCycle {
+    /// Frequency, Hz.
+    pub freq_hz: f64,
+    /// Amplitude at the freeplay's input (the servo output), as a multiple of the half-width.
+    pub amplitude_over_half_width: f64,
+    /// Amplitude of the flap command, rad.
+    pub command_amplitude_rad: f64,
+    /// Amplitude of the first elastic coordinate named in the query, modal units.
+    pub eta_amplitude: f64,
+    /// The describing function there.
+    pub n: [f64; 2],
+}
+
+/// Solves `1 + N(A) L(j w) = 0` for the loop `lc` with freeplay of total width `freeplay_rad`
+/// on every surface of the mix after a servo with denominator `servo_d` (`[d0, d1, d2]` of
+/// `d0 / (s^3 + d2 s^2 + d1 s + d0)`), searching `f_lo_hz..f_hi_hz`; `eta_state` names the
+/// plant state whose amplitude to report (e.g. `eta_SW1B`). `None` when no crossing exists
+/// (the loop is stable for every effective gain the freeplay can give, or unstable for all).
+pub fn freeplay_limit_cycle(
+    lc: &LoopAtCondition,
+    freeplay_rad: f64,
+    servo_d: [f64; 3],
+    eta_state: &str,
+    f_lo_hz: f64,
+    f_hi_hz: f64,
+) -> Option<LimitCycle> {
+    let b = 0.5 * freeplay_rad;
+    let l = SisoEval::new(&lc.broken_loop());
+    let ie = lc.plant.state_names.iter().position(|s| s == eta_state)?;
+    let mut ce = DMatrix::zeros(1, lc.plant.n_states());
+    ce[(0, ie)] = 1.0;
+    let ge = SisoEval::new(
+        &StateSpace::unnamed(
+            lc.plant.a.clone(),
+            &lc.plant.b * &lc.mix,
+            ce,
+            DMatrix::zeros(1, 1),
+        )
+        .ok()?,
+    );
+    let servo = |w: f64| {
+        let s = Complex64::new(0.0, w);
+        let [d0, d1, d2] = servo_d;
+        Complex64::new(d0, 0.0) / (s * s * s + s * s * d2 + s * d1 + d0)
+    };
+    let tau = std::f64::consts::TAU;
+    let n_grid = 600;
+    let ws: Vec<f64> = (0..=n_grid)
+        .map(|i| tau * f_lo_hz * (f_hi_hz / f_lo_hz).powf(i as f64 / n_grid as f64))
+        .collect();
+    let ls: Vec<Complex64> = ws.iter().map(|&w| l.eval(Complex64::new(0.0, w))).collect();
+    // For amplitude ratio a = A/b, the phase condition arg(N L) = pi picks w(a); then
+    // g(a) = |N L| - 1 is bisected. Scan a geometrically for a sign change of g.
+    let at = |a: f64| -> Option<(f64, f64)> {
+        let n = backlash_describing_function(a * b, b);
+        let mut best: Option<(f64, f64)> = None;
+        for i in 0..n_grid {
+            let (z0, z1) = (n * ls[i], n * ls[i + 1]);
+            if (z0.im < 0.0) != (z1.im < 0.0) && (z0.re < 0.0 || z1.re < 0.0) {
+                let t = z0.im / (z0.im - z1.im);
+                let w = ws[i] + t * (ws[i + 1] - ws[i]);
+                let re = z0.re + t * (z1.re - z0.re);
+                if re < 0.0 && best.is_none_or(|(_, r)| (-re - 1.0).abs() < (r - 1.0).abs()) {
+                    best = Some((w, -re));
+                }
+            }
+        }
+        best.map(|(w, m)| (w, m - 1.0))
+    };
+    let mut prev: Option<(f64, f64)> = None;
+    let mut a = 1.02;
+    while a < 1e3 {
+        if let Some((_, g)) = at(a) {
+            if let Some((a0, g0)) = prev {
+                if (g0 < 0.0) != (g < 0.0) {
+                    let (mut lo, mut hi) = (a0, a);
+                    for _ in 0..60 {
+                        let m = (lo * hi).sqrt();
+                        match at(m) {
+                            Some((_, gm)) if (gm < 0.0) == (g0 < 0.0) => lo = m,
+                            _ => hi = m,
+                        }
+                    }
+                    let a_star = (lo * hi).sqrt();
+                    let (w, _) = at(a_star)?;
+                    let n = backlash_describing_function(a_star * b, b);
+                    let cmd = a_star * b / servo(w).norm();
+                    let eta = (ge.eval(Complex64::new(0.0, w)) * n).norm() * cmd;
+                    return Some(LimitCycle {
+                        freq_hz: w / tau,
+                        amplitude_over_half_width: a_star,
+                        command_amplitude_rad: cmd,
+                        eta_amplitude: eta,
+                        n: [n.re, n.im],
+                    });
+                }
+            }
+            prev = Some((a, g));
+        }
+        a *= 1.05;
+    }
+    None
 }

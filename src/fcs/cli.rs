@@ -9,7 +9,9 @@ use serde::Serialize;
 
 use super::bff::BffParams;
 use super::bff_analysis::{
-    flutter_sweep, margins, sampling_delay_s, FlutterSweep, LoopAtCondition, MarginReport,
+    closed_loop_flutter_keas, flutter_sweep, margin_row, margins, open_loop_bff_keas,
+    sampling_delay_s, FlutterSweep, LoopAtCondition, MarginReport, MarginRow, MIL_GAIN_MARGIN_DB,
+    MIL_PHASE_MARGIN_DEG,
 };
 use crate::analysis::model_cli::load_default;
 use crate::config::vehicle::{VehicleConfig, M_PER_FT};
@@ -42,6 +44,128 @@ pub struct FcsFlutterArgs {
     pub keas_step: f64,
     /// JSON instead of text.
     pub json: bool,
+}
+
+/// Arguments of `xflex fcs table`.
+#[derive(Debug, Clone)]
+pub struct TableArgs {
+    /// Fuel fractions (rows).
+    pub fuel: Vec<f64>,
+    /// Speeds as multiples of the open-loop BFF speed at each fuel.
+    pub ratios: Vec<f64>,
+    /// Altitude, ft.
+    pub alt_ft: f64,
+    /// Also find the closed-loop flutter speed at each fuel (a sweep upward from the last ratio).
+    pub flutter: bool,
+    /// JSON instead of text.
+    pub json: bool,
+}
+
+/// The margins table: rows at every fuel x ratio, and per fuel the open-loop BFF speed and,
+/// with `flutter`, the closed-loop flutter speed.
+#[derive(Debug, Clone, Serialize)]
+pub struct MarginTable {
+    /// Rows, fuel-major.
+    pub rows: Vec<MarginRow>,
+    /// Per fuel: (fuel, open-loop BFF KEAS, closed-loop flutter KEAS if found below 200 KEAS).
+    pub flutter: Vec<(f64, f64, Option<f64>)>,
+}
+
+/// Open-loop BFF speed at `fuel` on the default grid (50..160 KEAS by 10, bisected to 0.1 kt).
+pub fn bff_speed(
+    v: &VehicleConfig,
+    ae: &crate::model::x56_aeroelastic::X56Aeroelastic,
+    fuel: f64,
+    alt_m: f64,
+) -> anyhow::Result<f64> {
+    let grid: Vec<f64> = (0..=11).map(|i| 50.0 + 10.0 * i as f64).collect();
+    open_loop_bff_keas(v, ae, fuel, alt_m, &grid, 0.1)?
+        .with_context(|| format!("no open-loop BFF below 160 KEAS at fuel {fuel}"))
+}
+
+/// Builds the margins table of the vehicle's law (see [`TableArgs`]).
+pub fn margin_table(
+    v: &VehicleConfig,
+    ae: &crate::model::x56_aeroelastic::X56Aeroelastic,
+    a: &TableArgs,
+) -> anyhow::Result<MarginTable> {
+    let (p, delay) = vehicle_bff(v)?;
+    let alt_m = a.alt_ft * M_PER_FT;
+    let mut rows = Vec::new();
+    let mut flutter = Vec::new();
+    for &f in &a.fuel {
+        anyhow::ensure!((0.0..=1.0).contains(&f), "--fuel must be in 0..1, got {f}");
+        let vf = bff_speed(v, ae, f, alt_m)?;
+        for &r in &a.ratios {
+            let lc = LoopAtCondition::build(v, ae, &p, r * vf, alt_m, f, delay)?;
+            rows.push(margin_row(&lc, vf, &p)?);
+        }
+        let cl = if a.flutter {
+            let top = a.ratios.iter().copied().fold(1.0, f64::max) * vf;
+            closed_loop_flutter_keas(v, ae, &p, f, alt_m, top, 200.0, 5.0, delay, 0.1)?
+        } else {
+            None
+        };
+        flutter.push((f, vf, cl));
+    }
+    Ok(MarginTable { rows, flutter })
+}
+
+/// Runs `xflex fcs table`; returns the text or JSON to print.
+pub fn table_command(a: &TableArgs) -> anyhow::Result<String> {
+    let (v, ae) = load_default()?;
+    let t = margin_table(&v, &ae, a)?;
+    if a.json {
+        return Ok(serde_json::to_string_pretty(&t)? + "\n");
+    }
+    Ok(render_table(&t, a.alt_ft))
+}
+
+/// Text form of a margins table.
+pub fn render_table(t: &MarginTable, alt_ft: f64) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "BFF suppression margins at {alt_ft:.0} ft (MIL-F-9490D: {MIL_GAIN_MARGIN_DB} dB both ways, {MIL_PHASE_MARGIN_DEG} deg)"
+    );
+    let _ = writeln!(
+        s,
+        " fuel  BFF KEAS  ratio   KEAS  q(Pa)   gain   lead(Hz)     GM low   GM up   PM(deg)@Hz      CL root   MIL"
+    );
+    let o = |x: Option<f64>| x.map_or("   none".to_string(), |v| format!("{v:+7.1}"));
+    for r in &t.rows {
+        let _ = writeln!(
+            s,
+            " {:4.2}  {:8.2}  {:5.3}  {:5.1}  {:5.0}  {:.4}  {:4.2}->{:<4.1}  {}  {}  {}@{:<5.2}  {:+8.3}  {}",
+            r.fuel,
+            r.bff_keas,
+            r.ratio,
+            r.keas,
+            r.dynamic_pressure_pa,
+            r.gain,
+            r.lead_hz.0,
+            r.lead_hz.1,
+            o(r.gain_margin_lower_db),
+            o(r.gain_margin_upper_db),
+            o(r.phase_margin_deg),
+            r.phase_margin_freq_hz.unwrap_or(0.0),
+            r.closed_loop_root[0],
+            if r.meets_mil { "yes" } else { "NO" }
+        );
+    }
+    {
+        for (f, vf, cl) in &t.flutter {
+            let _ = writeln!(
+                s,
+                "fuel {f:.2}: open-loop BFF {vf:.2} KEAS, closed loop {}",
+                cl.map_or(
+                    "stable to 200 KEAS (or not swept)".to_string(),
+                    |k| format!("flutters at {k:.1} KEAS (x{:.3})", k / vf)
+                )
+            );
+        }
+    }
+    s
 }
 
 /// The default vehicle's `[fcs.bff]` and the law's sampling delay.

@@ -82,6 +82,13 @@ impl Biquad {
         )
     }
 
+    /// Takes `other`'s coefficients and keeps this section's state (a quasi-static retune, e.g. a
+    /// scheduled corner that moves with fuel).
+    pub fn retune(&mut self, other: &Biquad) {
+        self.b = other.b;
+        self.a = other.a;
+    }
+
     /// Sets the states so a constant input `u` gives a constant output (no start-up transient).
     pub fn reset(&mut self, u: f64) {
         let dc = (self.b[0] + self.b[1] + self.b[2]) / (1.0 + self.a[0] + self.a[1]);
