@@ -918,3 +918,33 @@ fn residual_oscillation_is_the_freeplay_limit_cycle_the_describing_function_pred
     eprintln!("without freeplay: eta oscillation {eta0:.3e}");
     assert!(eta0 < 0.05 * eta, "{eta0} vs {eta}");
 }
+
+/// Telling the law the fuel retunes its lead and gain to the schedule's values there: the
+/// discrete response equals that of a law built at that fuel (to rounding), and re-telling the
+/// same fuel changes nothing.
+#[test]
+fn fuel_fraction_retunes_the_scheduled_lead_and_gain() {
+    let s = setup();
+    let dt = 1.0 / s.v.fcs.as_ref().unwrap().rate_hz;
+    let names_s = names(&s.v.sensors);
+    let mut law = BffLaw::new(&s.bff, &names_s, &s.v.actuator_names, dt).unwrap();
+    let qbar = 3000.0;
+    for fuel in [1.0, 0.0, 0.9] {
+        law.set_fuel_fraction(fuel);
+        let mut p = s.bff.clone();
+        p.default_fuel_fraction = fuel;
+        let fresh = BffLaw::new(&p, &names_s, &s.v.actuator_names, dt).unwrap();
+        for f_hz in [0.5, 1.0, 2.0, 5.0] {
+            let (a, b) = (
+                law.discrete_response(f_hz, dt, qbar),
+                fresh.discrete_response(f_hz, dt, qbar),
+            );
+            assert!((a - b).norm() <= 1e-12 * b.norm(), "fuel {fuel} {f_hz} Hz");
+        }
+        assert_eq!(law.fuel_fraction(), fuel);
+    }
+    // Full and empty fuel schedule different leads (the vehicle file's table).
+    let (z0, p0) = s.bff.schedule.lead_at(0.0);
+    let (z1, p1) = s.bff.schedule.lead_at(1.0);
+    assert!((z0, p0) != (z1, p1));
+}
