@@ -147,12 +147,32 @@ enum FcsCommand {
         /// Lowest KEAS of the sweep.
         #[arg(long, default_value_t = 60.0)]
         keas_min: f64,
-        /// Highest KEAS of the sweep.
-        #[arg(long, default_value_t = 150.0)]
+        /// Highest KEAS of the sweep (the closed loop flutters near 1.2-1.35x the open-loop
+        /// BFF speed, above 150 KEAS at most fuels).
+        #[arg(long, default_value_t = 170.0)]
         keas_max: f64,
         /// Sweep step, kt.
         #[arg(long, default_value_t = 10.0)]
         keas_step: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Margins table over fuel x speed (multiples of the open-loop BFF speed) against
+    /// MIL-F-9490D (6 dB gain, 45 deg phase).
+    Table {
+        /// Fuel fractions (rows), comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "0,0.2,0.5,0.8,1")]
+        fuel: Vec<f64>,
+        /// Speeds as multiples of the open-loop BFF speed at each fuel, comma separated.
+        #[arg(long, value_delimiter = ',', default_value = "1,1.05,1.1,1.15")]
+        ratios: Vec<f64>,
+        /// Altitude, ft.
+        #[arg(long, default_value_t = 5000.0)]
+        alt_ft: f64,
+        /// Also sweep for the closed-loop flutter speed at each fuel.
+        #[arg(long)]
+        flutter: bool,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -501,6 +521,23 @@ fn run() -> Result<ExitCode> {
                 json,
             };
             print!("{}", xflex::fcs::cli::flutter_command(&args)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Fcs(FcsCommand::Table {
+            fuel,
+            ratios,
+            alt_ft,
+            flutter,
+            json,
+        }) => {
+            let args = xflex::fcs::cli::TableArgs {
+                fuel,
+                ratios,
+                alt_ft,
+                flutter,
+                json,
+            };
+            print!("{}", xflex::fcs::cli::table_command(&args)?);
             Ok(ExitCode::SUCCESS)
         }
         Command::Maneuver(a) => {
