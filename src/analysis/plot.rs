@@ -482,7 +482,7 @@ impl Figure {
                         legend_x + 22.0,
                         escape(&se.label)
                     );
-                    legend_x += 34.0 + 6.5 * se.label.chars().count() as f64;
+                    legend_x += 34.0 + 7.0 * se.label.chars().count() as f64;
                 }
             }
         }
@@ -574,14 +574,15 @@ pub fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     out
 }
 
-/// A tick label: integers plain, otherwise one or two decimals (more for small values).
+/// A tick label: integers plain, otherwise one or two decimals without trailing zeros, and
+/// exponent notation below 0.01.
 pub fn fmt_tick(t: f64) -> String {
     if t.abs() >= 100.0 || t == t.round() {
         format!("{t:.0}")
     } else if t.abs() >= 1.0 {
         format!("{t:.1}")
     } else if t.abs() >= 0.01 {
-        format!("{t:.2}")
+        format!("{t:.2}").trim_end_matches('0').to_string()
     } else {
         format!("{t:.1e}")
     }
@@ -811,6 +812,11 @@ mod tests {
             vec![0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0]
         );
         assert_eq!(log_ticks(0.3, 0.4), Vec::<f64>::new());
+        let labels: Vec<String> = [0.1, 0.25, 0.5, 2.5, 3.0, 150.0, 0.002]
+            .into_iter()
+            .map(fmt_tick)
+            .collect();
+        assert_eq!(labels, ["0.1", "0.25", "0.5", "2.5", "3", "150", "2.0e-3"]);
     }
 
     #[test]

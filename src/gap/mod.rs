@@ -20,7 +20,6 @@ pub mod data;
 pub mod localize;
 pub mod replay;
 pub mod report;
-pub mod svg;
 
 /// The flight condition a flight (or a synthetic test) was flown at; the model is built there.
 #[derive(Debug, Clone, Copy, PartialEq)]

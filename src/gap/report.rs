@@ -16,8 +16,8 @@ use nalgebra::DMatrix;
 use serde::Serialize;
 
 use super::localize::{pair_frf, ChannelGap, Localization, LocalizeOptions, ResidualBand};
-use super::svg::{Panel, Plot, Series, COLORS};
 use super::{FlightCondition, FlightData};
+use crate::analysis::plot::{Figure, Panel, Series};
 
 /// One verdict entry: an effect the diagnosis found, its target and fitted parameters.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -338,6 +338,20 @@ pub fn before_after(
     }
 }
 
+/// The SI unit of an output of the default vehicle's sensor set, by its name (the flight data
+/// carry names only), for the plots' axis labels; "SI" for a name it does not know.
+fn output_unit(name: &str) -> &'static str {
+    match name {
+        "Vt" => "m/s",
+        "alpha" | "theta" | "gamma" | "beta" | "phi" | "psi" => "rad",
+        "q" | "p" | "r" => "rad/s",
+        "x" | "y" | "h" => "m",
+        "Nx" | "Ny" | "Nz" => "m/s^2",
+        n if n.starts_with("ASENSR") => "m/s^2",
+        _ => "SI",
+    }
+}
+
 fn decimated(n: usize, max_points: usize) -> impl Iterator<Item = usize> {
     let step = n.div_ceil(max_points.max(1)).max(1);
     (0..n).step_by(step)
@@ -538,49 +552,28 @@ pub fn write_report_dir(
         }
         let t = |k: usize| data.t0_s + k as f64 / data.sample_rate_hz;
         let idx: Vec<usize> = decimated(data.n_samples(), 3000).collect();
-        let panels = chans
-            .iter()
-            .map(|&j| {
-                let mut series = vec![
-                    Series {
-                        label: "flight".into(),
-                        color: COLORS[0].into(),
-                        points: idx.iter().map(|&k| (t(k), data.outputs[(k, j)])).collect(),
-                        dashed: false,
-                    },
-                    Series {
-                        label: "sim".into(),
-                        color: COLORS[1].into(),
-                        points: idx.iter().map(|&k| (t(k), base[fi][(k, j)])).collect(),
-                        dashed: true,
-                    },
-                ];
-                if let Some(a) = &after[fi] {
-                    series.push(Series {
-                        label: "sim + effect".into(),
-                        color: COLORS[2].into(),
-                        points: idx.iter().map(|&k| (t(k), a[(k, j)])).collect(),
-                        dashed: false,
-                    });
-                }
-                Panel {
-                    y_label: format!("{} (perturbation)", data.output_names[j]),
-                    series,
-                    y_range: None,
-                }
-            })
-            .collect();
-        let time_svg = format!("{tag}_time.svg");
-        std::fs::write(
-            dir.join(&time_svg),
-            Plot {
-                title: format!("{}: flight vs sim", f.name),
-                x_label: "time, s".into(),
-                log_x: false,
-                panels,
+        let tt: Vec<f64> = idx.iter().map(|&k| t(k)).collect();
+        let column = |m: &DMatrix<f64>, j: usize| idx.iter().map(|&k| m[(k, j)]).collect();
+        let mut time_fig = Figure::new(format!("{}: flight vs sim", f.name), "time (s)");
+        for &j in &chans {
+            let mut series = vec![
+                Series::line("flight", tt.clone(), column(&data.outputs, j)),
+                Series::line("sim", tt.clone(), column(&base[fi], j)).dashed(),
+            ];
+            if let Some(a) = &after[fi] {
+                series.push(Series::line("sim + effect", tt.clone(), column(a, j)));
             }
-            .to_svg(),
-        )?;
+            time_fig.panels.push(Panel::new(
+                format!(
+                    "{} perturbation ({})",
+                    data.output_names[j],
+                    output_unit(&data.output_names[j])
+                ),
+                series,
+            ));
+        }
+        let time_svg = format!("{tag}_time.svg");
+        std::fs::write(dir.join(&time_svg), time_fig.to_svg())?;
         let _ = writeln!(md, "\n### Figures\n\n![time overlay]({time_svg})\n");
         // Bode of the worst pair (or the first excited input to q).
         let pair = f
@@ -600,82 +593,46 @@ pub fn write_report_dir(
             });
         if let Some((i, j)) = pair {
             if let Some((hf, hs)) = pair_frf(data, &base[fi], i, j, lopts) {
-                let pts = |h: &crate::analysis::spectral::FrequencyResponse,
-                           g: &dyn Fn(usize) -> f64| {
-                    h.freq_hz
-                        .iter()
-                        .enumerate()
-                        .map(|(k, f)| (*f, g(k)))
-                        .collect::<Vec<_>>()
-                };
-                let (mf, pf, ms, ps) = (
-                    hf.magnitude_db(),
-                    hf.phase_deg(),
-                    hs.magnitude_db(),
-                    hs.phase_deg(),
-                );
-                let plot = Plot {
-                    title: format!(
+                let fig = Figure::new(
+                    format!(
                         "{} -> {}: flight vs sim",
                         data.input_names[i], data.output_names[j]
                     ),
-                    x_label: "frequency, Hz".into(),
-                    log_x: true,
-                    panels: vec![
-                        Panel {
-                            y_label: "magnitude, dB".into(),
-                            series: vec![
-                                Series {
-                                    label: "flight".into(),
-                                    color: COLORS[0].into(),
-                                    points: pts(&hf, &|k| mf[k]),
-                                    dashed: false,
-                                },
-                                Series {
-                                    label: "sim".into(),
-                                    color: COLORS[1].into(),
-                                    points: pts(&hs, &|k| ms[k]),
-                                    dashed: true,
-                                },
-                            ],
-                            y_range: None,
-                        },
-                        Panel {
-                            y_label: "phase, deg".into(),
-                            series: vec![
-                                Series {
-                                    label: "flight".into(),
-                                    color: COLORS[0].into(),
-                                    points: pts(&hf, &|k| pf[k]),
-                                    dashed: false,
-                                },
-                                Series {
-                                    label: "sim".into(),
-                                    color: COLORS[1].into(),
-                                    points: pts(&hs, &|k| ps[k]),
-                                    dashed: true,
-                                },
-                            ],
-                            y_range: None,
-                        },
-                        Panel {
-                            y_label: "coherence".into(),
-                            series: vec![Series {
-                                label: "flight".into(),
-                                color: COLORS[0].into(),
-                                points: pts(&hf, &|k| hf.coherence[k]),
-                                dashed: false,
-                            }],
-                            y_range: Some((0.0, 1.05)),
-                        },
+                    "frequency (Hz)",
+                )
+                .log_x()
+                .with_panel(Panel::new(
+                    "magnitude (dB)",
+                    vec![
+                        Series::line("flight", hf.freq_hz.clone(), hf.magnitude_db()),
+                        Series::line("sim", hs.freq_hz.clone(), hs.magnitude_db()).dashed(),
                     ],
-                };
+                ))
+                .with_panel(Panel::new(
+                    "phase (deg)",
+                    vec![
+                        Series::line("flight", hf.freq_hz.clone(), hf.phase_deg()),
+                        Series::line("sim", hs.freq_hz.clone(), hs.phase_deg()).dashed(),
+                    ],
+                ))
+                .with_panel(
+                    Panel::new(
+                        "coherence gamma^2 (1)",
+                        vec![Series::line(
+                            "flight",
+                            hf.freq_hz.clone(),
+                            hf.coherence.clone(),
+                        )],
+                    )
+                    .with_y_range(0.0, 1.05),
+                );
                 let bode_svg = format!("{tag}_bode.svg");
-                std::fs::write(dir.join(&bode_svg), plot.to_svg())?;
+                std::fs::write(dir.join(&bode_svg), fig.to_svg())?;
                 let _ = writeln!(md, "![Bode]({bode_svg})\n");
             }
         }
-        // Gap by band: residual / floor for the worst channels.
+        // Gap by band: residual / floor for the worst channels, one bar per band and channel on
+        // a log axis from 1 (the noise floor): bars above 1 are gap the noise does not explain.
         let mut outs: Vec<&ChannelGap> = f
             .localization
             .channels
@@ -686,34 +643,30 @@ pub fn write_report_dir(
         let series: Vec<Series> = outs
             .iter()
             .take(5)
-            .enumerate()
-            .map(|(ci, c)| Series {
-                label: c.output.clone(),
-                color: COLORS[ci % COLORS.len()].into(),
-                points: f
+            .map(|c| {
+                let bands: Vec<&ResidualBand> = f
                     .localization
                     .residual_bands
                     .iter()
                     .filter(|b| b.output == c.output)
-                    .map(|b| ((b.f_lo_hz * b.f_hi_hz).sqrt(), b.ratio.max(1e-3).log10()))
-                    .collect(),
-                dashed: false,
+                    .collect();
+                Series::bars(
+                    c.output.clone(),
+                    bands.iter().map(|b| (b.f_lo_hz, b.f_hi_hz)).collect(),
+                    bands.iter().map(|b| b.ratio.max(1e-3)).collect(),
+                )
             })
             .collect();
+        let mut bands_panel = Panel::new("residual RMS / noise floor (1)", series).log_y();
+        bands_panel.bar_base = Some(1.0);
+        bands_panel.hlines.push((1.0, "#000000".into()));
         let band_svg = format!("{tag}_bands.svg");
         std::fs::write(
             dir.join(&band_svg),
-            Plot {
-                title: "gap by band: residual RMS / noise floor (log10)".into(),
-                x_label: "band centre, Hz".into(),
-                log_x: true,
-                panels: vec![Panel {
-                    y_label: "log10(residual / floor)".into(),
-                    series,
-                    y_range: None,
-                }],
-            }
-            .to_svg(),
+            Figure::new("gap by band: residual RMS / noise floor", "band (Hz)")
+                .log_x()
+                .with_panel(bands_panel)
+                .to_svg(),
         )?;
         let _ = writeln!(md, "![gap by band]({band_svg})\n");
     }
