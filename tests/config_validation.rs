@@ -1,28 +1,16 @@
 //! Bad vehicle configurations: each error names the file, the key path and what was wrong.
 
-use std::path::{Path, PathBuf};
-
 use xflex::config::vehicle::load_vehicle;
 use xflex::config::ConfigError;
 
-/// Copies the default vehicle's files into a fresh directory, applies `edit(file, text)` to each,
-/// and loads the result.
+mod common;
+
+/// Copies the default vehicle's directory into a fresh directory, applies `edit(file, text)` to
+/// each file, and loads the result.
 fn load_edited(tag: &str, edit: impl Fn(&str, String) -> String) -> Result<(), ConfigError> {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/x56");
-    let dir: PathBuf = std::env::temp_dir().join(format!("xflex-cfg-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in [
-        "vehicle.toml",
-        "actuators.toml",
-        "sensors.toml",
-        "engines.toml",
-        "structure.toml",
-    ] {
-        let text = std::fs::read_to_string(src.join(f)).unwrap();
-        std::fs::write(dir.join(f), edit(f, text)).unwrap();
-    }
-    let r = load_vehicle(&dir.join("vehicle.toml")).map(|_| ());
-    std::fs::remove_dir_all(&dir).ok();
+    let vehicle = common::copy_x56_edited(tag, edit);
+    let r = load_vehicle(&vehicle).map(|_| ());
+    std::fs::remove_dir_all(vehicle.parent().unwrap()).ok();
     r
 }
 

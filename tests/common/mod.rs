@@ -88,3 +88,48 @@ where
     });
     (handle, sends)
 }
+
+/// Copies the whole default vehicle directory (`config/x56`, every file, so a file added there
+/// is copied too) into a fresh temporary directory named after `tag`, the process and a counter,
+/// and returns the copy's `vehicle.toml`. Remove the copy with
+/// `std::fs::remove_dir_all(path.parent().unwrap())` when done.
+#[allow(dead_code)]
+pub fn copy_x56(tag: &str) -> std::path::PathBuf {
+    copy_x56_edited(tag, |_, text| text)
+}
+
+/// [`copy_x56`] with `edit(file_name, text)` applied to the text of each copied file (the name
+/// relative to the vehicle directory, e.g. `sensors.toml`).
+#[allow(dead_code)]
+pub fn copy_x56_edited(tag: &str, edit: impl Fn(&str, String) -> String) -> std::path::PathBuf {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static COUNT: AtomicUsize = AtomicUsize::new(0);
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/x56");
+    let dir = std::env::temp_dir().join(format!(
+        "xflex-x56-{tag}-{}-{}",
+        std::process::id(),
+        COUNT.fetch_add(1, Ordering::Relaxed)
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    fn copy_dir(
+        from: &std::path::Path,
+        to: &std::path::Path,
+        rel: &std::path::Path,
+        edit: &dyn Fn(&str, String) -> String,
+    ) {
+        std::fs::create_dir_all(to).unwrap();
+        for entry in std::fs::read_dir(from).unwrap() {
+            let entry = entry.unwrap();
+            let rel = rel.join(entry.file_name());
+            let target = to.join(entry.file_name());
+            if entry.file_type().unwrap().is_dir() {
+                copy_dir(&entry.path(), &target, &rel, edit);
+            } else {
+                let text = std::fs::read_to_string(entry.path()).unwrap();
+                std::fs::write(&target, edit(&rel.to_string_lossy(), text)).unwrap();
+            }
+        }
+    }
+    copy_dir(&src, &dir, std::path::Path::new(""), &edit);
+    dir.join("vehicle.toml")
+}
