@@ -655,8 +655,21 @@ pub fn check_well_formed(doc: &str) -> Result<(), String> {
         }
         Ok(())
     }
-    let is_name_start = |c: char| c.is_ascii_alphabetic() || c == '_' || c == ':';
-    let is_name = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | ':' | '-' | '.');
+    // The end of the XML name starting at byte `j` (`j` itself when there is none).
+    let name_end = |j: usize| {
+        let is_name_start = |c: char| c.is_ascii_alphabetic() || c == '_' || c == ':';
+        let is_name = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | ':' | '-' | '.');
+        doc[j..]
+            .char_indices()
+            .find(|&(k, c)| {
+                if k == 0 {
+                    !is_name_start(c)
+                } else {
+                    !is_name(c)
+                }
+            })
+            .map_or(doc.len(), |(k, _)| j + k)
+    };
     let bytes = doc.as_bytes();
     let mut stack: Vec<&str> = Vec::new();
     let mut roots = 0;
@@ -707,21 +720,12 @@ pub fn check_well_formed(doc: &str) -> Result<(), String> {
         }
         // A start tag: name, attributes, then '>' or '/>'.
         let mut j = i + 1;
-        let name_end = doc[j..]
-            .char_indices()
-            .find(|&(k, c)| {
-                if k == 0 {
-                    !is_name_start(c)
-                } else {
-                    !is_name(c)
-                }
-            })
-            .map_or(doc.len(), |(k, _)| j + k);
-        if name_end == j {
+        let tag_name_end = name_end(j);
+        if tag_name_end == j {
             return Err(format!("'<' not starting a tag at byte {i}"));
         }
-        let name = &doc[j..name_end];
-        j = name_end;
+        let name = &doc[j..tag_name_end];
+        j = tag_name_end;
         let mut seen: Vec<&str> = Vec::new();
         loop {
             let ws = doc[j..].len() - doc[j..].trim_start().len();
@@ -744,16 +748,7 @@ pub fn check_well_formed(doc: &str) -> Result<(), String> {
                 }
                 Some(_) => {}
             }
-            let an_end = doc[j..]
-                .char_indices()
-                .find(|&(k, c)| {
-                    if k == 0 {
-                        !is_name_start(c)
-                    } else {
-                        !is_name(c)
-                    }
-                })
-                .map_or(doc.len(), |(k, _)| j + k);
+            let an_end = name_end(j);
             if an_end == j {
                 return Err(format!("bad attribute in <{name}> at byte {j}"));
             }

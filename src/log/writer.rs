@@ -251,8 +251,8 @@ fn open(opts: &LogOptions, path: &Path) -> Result<(McapWriter, Channels), LogErr
     )
     .map_err(werr)?;
     let na = opts.actuator_names.len();
-    let actuators = if na > 0 {
-        Some(
+    let actuators = (na > 0)
+        .then(|| {
             ros(
                 &mut w,
                 "xflex/msg/Actuators",
@@ -260,14 +260,12 @@ fn open(opts: &LogOptions, path: &Path) -> Result<(McapWriter, Channels), LogErr
                 "/actuators",
                 &meta(&opts.actuator_names),
             )
-            .map_err(werr)?,
-        )
-    } else {
-        None
-    };
+        })
+        .transpose()
+        .map_err(werr)?;
     let ns = opts.sensor_names.len();
-    let sensors = if ns > 0 {
-        Some(
+    let sensors = (ns > 0)
+        .then(|| {
             ros(
                 &mut w,
                 "xflex/msg/Sensors",
@@ -275,13 +273,11 @@ fn open(opts: &LogOptions, path: &Path) -> Result<(McapWriter, Channels), LogErr
                 "/sensors",
                 &meta(&opts.sensor_names),
             )
-            .map_err(werr)?,
-        )
-    } else {
-        None
-    };
-    let elastic = if opts.n_elastic > 0 {
-        Some(
+        })
+        .transpose()
+        .map_err(werr)?;
+    let elastic = (opts.n_elastic > 0)
+        .then(|| {
             ros(
                 &mut w,
                 "xflex/msg/Elastic",
@@ -289,11 +285,9 @@ fn open(opts: &LogOptions, path: &Path) -> Result<(McapWriter, Channels), LogErr
                 "/elastic",
                 &heavy_md,
             )
-            .map_err(werr)?,
-        )
-    } else {
-        None
-    };
+        })
+        .transpose()
+        .map_err(werr)?;
     let timing = ros(
         &mut w,
         "xflex/msg/Timing",
