@@ -7,6 +7,8 @@
 //! residual oscillation with the law on is the flaps' freeplay limit cycle, predicted by the
 //! describing function, and goes away without freeplay.
 
+mod common;
+
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -360,19 +362,9 @@ fn sensor(v: &VehicleConfig, name: &str) -> usize {
 
 #[test]
 fn bad_bff_config_names_the_key() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/x56");
-    let dir = std::env::temp_dir().join(format!("xflex-bff-cfg-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in [
-        "vehicle.toml",
-        "actuators.toml",
-        "sensors.toml",
-        "engines.toml",
-        "structure.toml",
-    ] {
-        std::fs::copy(src.join(f), dir.join(f)).unwrap();
-    }
-    let text = std::fs::read_to_string(src.join("vehicle.toml")).unwrap();
+    let vehicle = common::copy_x56("bff-cfg");
+    let dir = vehicle.parent().unwrap().to_path_buf();
+    let text = std::fs::read_to_string(&vehicle).unwrap();
     let cases = [
         (
             "sensors = { q = 1.0 }",

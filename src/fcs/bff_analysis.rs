@@ -172,9 +172,8 @@ pub fn closed_loop_a(plant: &StateSpace, law: &StateSpace, gain_factor: f64) -> 
 /// closed loop mixes actuator gains of ~1e6 with unit-scale filter states, and the unbalanced
 /// matrix can stall the QR iteration.
 pub fn balanced_eigenvalues(a: &DMatrix<f64>) -> anyhow::Result<Vec<Complex64>> {
-    let mut m = a.clone();
-    nalgebra::linalg::balancing::balance_parlett_reinsch(&mut m);
-    Ok(eigenvalues(&m)?)
+    // `eig::eigenvalues` balances (Parlett-Reinsch, powers of two) before the QR iteration.
+    Ok(eigenvalues(a)?)
 }
 
 /// Largest real part over the roots outside [`NEAR_ORIGIN_RADPS`] and the root that has it.

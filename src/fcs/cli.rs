@@ -69,6 +69,9 @@ pub struct MarginTable {
     pub rows: Vec<MarginRow>,
     /// Per fuel: (fuel, open-loop BFF KEAS, closed-loop flutter KEAS if found below 200 KEAS).
     pub flutter: Vec<(f64, f64, Option<f64>)>,
+    /// Whether the closed-loop flutter sweep ran (`--flutter`); without it `flutter`'s third
+    /// element is always `None`.
+    pub flutter_swept: bool,
 }
 
 /// Open-loop BFF speed at `fuel` on the default grid (50..160 KEAS by 10, bisected to 0.1 kt).
@@ -108,7 +111,11 @@ pub fn margin_table(
         };
         flutter.push((f, vf, cl));
     }
-    Ok(MarginTable { rows, flutter })
+    Ok(MarginTable {
+        rows,
+        flutter,
+        flutter_swept: a.flutter,
+    })
 }
 
 /// Runs `xflex fcs table`; returns the text or JSON to print.
@@ -158,10 +165,11 @@ pub fn render_table(t: &MarginTable, alt_ft: f64) -> String {
             let _ = writeln!(
                 s,
                 "fuel {f:.2}: open-loop BFF {vf:.2} KEAS, closed loop {}",
-                cl.map_or(
-                    "stable to 200 KEAS (or not swept)".to_string(),
-                    |k| format!("flutters at {k:.1} KEAS (x{:.3})", k / vf)
-                )
+                match (t.flutter_swept, cl) {
+                    (false, _) => "not swept (add --flutter)".to_string(),
+                    (true, None) => "stable to 200 KEAS".to_string(),
+                    (true, Some(k)) => format!("flutters at {k:.1} KEAS (x{:.3})", k / vf),
+                }
             );
         }
     }
