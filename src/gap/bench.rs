@@ -80,6 +80,60 @@ impl Default for BenchOptions {
     }
 }
 
+/// Which truth the benchmark's flights come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BenchTruth {
+    /// The diagnosis' own linear model plus the hidden effect ([`run_bench`]).
+    #[default]
+    Linear,
+    /// The piloted flexible Sim plus the hidden effect
+    /// ([`super::simtruth::run_sim_bench`]): model error is in every flight.
+    Sim,
+}
+
+/// Options of [`super::simtruth::run_sim_bench`].
+#[derive(Debug, Clone, Serialize)]
+pub struct SimBenchOptions {
+    /// Master seed.
+    pub seed: u64,
+    /// Cases per kind the Sim carries ([`super::simtruth::SIM_KINDS`]).
+    pub per_kind: usize,
+    /// Cases with no effect: the Sim as it is (the false-positive test under model error).
+    pub none_cases: usize,
+    /// Add the out-of-library case (a sensor delay).
+    pub out_of_library: bool,
+    /// Every this many cases is also diagnosed against the piloted replay (0: none).
+    pub piloted_every: usize,
+    /// Worker threads.
+    pub threads: usize,
+    /// Least held-out visibility of a drawn effect on the linear model.
+    pub min_visibility: f64,
+    /// Only these kinds' single-effect cases (empty: every kind the Sim carries).
+    pub only_kinds: Vec<EffectKind>,
+    /// The flights.
+    pub sim: super::simtruth::SimTruthOptions,
+    /// Diagnosis options.
+    pub diagnose: DiagnoseOptions,
+}
+
+impl Default for SimBenchOptions {
+    fn default() -> Self {
+        Self {
+            seed: 6,
+            per_kind: 4,
+            none_cases: 12,
+            out_of_library: true,
+            piloted_every: 4,
+            threads: 2,
+            min_visibility: 0.3,
+            only_kinds: Vec::new(),
+            sim: super::simtruth::SimTruthOptions::default(),
+            diagnose: DiagnoseOptions::default(),
+        }
+    }
+}
+
 /// What a case hides.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -228,7 +282,19 @@ pub fn param_error(truth: &Effect, est: &Effect) -> f64 {
 impl BenchReport {
     /// The acceptance checks of issue 6 that fail (empty: all pass).
     pub fn acceptance_failures(&self) -> Vec<String> {
-        let s = &self.summary;
+        self.summary.acceptance_failures()
+    }
+
+    /// A plain-text table of the per-kind results and the headline figures.
+    pub fn table(&self) -> String {
+        table_text(&self.per_kind, &self.summary)
+    }
+}
+
+impl BenchSummary {
+    /// The acceptance checks of issue 6 that fail (empty: all pass).
+    pub fn acceptance_failures(&self) -> Vec<String> {
+        let s = self;
         let mut f = Vec::new();
         if s.top1_accuracy < 0.9 {
             f.push(format!("top-1 accuracy {:.2} < 0.90", s.top1_accuracy));
@@ -262,82 +328,81 @@ impl BenchReport {
         }
         f
     }
+}
 
-    /// A plain-text table of the per-kind results and the headline figures.
-    pub fn table(&self) -> String {
-        let mut o = String::new();
+/// A plain-text table of per-kind rows and the headline figures.
+pub fn table_text(per_kind: &[KindRow], s: &BenchSummary) -> String {
+    let mut o = String::new();
+    o.push_str(&format!(
+        "{:<22} {:>5} {:>6} {:>7} {:>10} {:>8}\n",
+        "kind", "cases", "kind", "target", "param_err", "shrink"
+    ));
+    let fmt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+    for r in per_kind {
         o.push_str(&format!(
             "{:<22} {:>5} {:>6} {:>7} {:>10} {:>8}\n",
-            "kind", "cases", "kind", "target", "param_err", "shrink"
+            r.kind.name(),
+            r.cases,
+            r.kind_correct,
+            r.target_correct,
+            fmt(r.median_param_error),
+            fmt(r.median_shrink)
         ));
-        let fmt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
-        for r in &self.per_kind {
-            o.push_str(&format!(
-                "{:<22} {:>5} {:>6} {:>7} {:>10} {:>8}\n",
-                r.kind.name(),
-                r.cases,
-                r.kind_correct,
-                r.target_correct,
-                fmt(r.median_param_error),
-                fmt(r.median_shrink)
-            ));
-        }
-        let s = &self.summary;
-        o.push_str(&format!(
-            "\ncases {} (single {}, none {}, two {}, out-of-library {})\n",
-            s.cases,
-            s.single_cases,
-            s.none_cases,
-            s.two_cases,
-            if s.out_of_library_flagged.is_some() {
-                1
-            } else {
-                0
-            }
-        ));
-        o.push_str(&format!(
-            "top-1 effect accuracy {:.1} %  (>= 90 %)\n",
-            100.0 * s.top1_accuracy
-        ));
-        o.push_str(&format!(
-            "target accuracy       {:.1} %  (>= 90 % of those)\n",
-            100.0 * s.target_accuracy
-        ));
-        o.push_str(&format!(
-            "parameter error       median {:.3}, {:.0} % within 15 %\n",
-            s.median_param_error,
-            100.0 * s.param_within_15pct
-        ));
-        o.push_str(&format!(
-            "held-out shrink       median {:.3}, mean {:.3}, {:.0} % >= 0.7\n",
-            s.median_shrink,
-            s.mean_shrink,
-            100.0 * s.shrink_at_least_0_7
-        ));
-        o.push_str(&format!(
-            "false positives       {} in {} none cases (<= 1 in 10)\n",
-            s.none_false_positives, s.none_cases
-        ));
-        o.push_str(&format!(
-            "two-effect cases      {} of {} with both found\n",
-            s.two_both_found, s.two_cases
-        ));
-        if let Some(fl) = s.out_of_library_flagged {
-            o.push_str(&format!(
-                "out-of-library        flagged `no candidate closes it`: {fl}\n"
-            ));
-        }
-        o.push_str(&format!(
-            "time per case         mean {:.2} s, max {:.2} s\n",
-            s.mean_time_s, s.max_time_s
-        ));
-        if let (Some(t), Some((d, r))) = (s.long_flight_time_s, s.long_flight) {
-            o.push_str(&format!(
-                "one {d:.0} s flight at {r:.0} Hz: {t:.1} s (< 60 s)\n"
-            ));
-        }
-        o
     }
+    o.push_str(&format!(
+        "\ncases {} (single {}, none {}, two {}, out-of-library {})\n",
+        s.cases,
+        s.single_cases,
+        s.none_cases,
+        s.two_cases,
+        if s.out_of_library_flagged.is_some() {
+            1
+        } else {
+            0
+        }
+    ));
+    o.push_str(&format!(
+        "top-1 effect accuracy {:.1} %  (>= 90 %)\n",
+        100.0 * s.top1_accuracy
+    ));
+    o.push_str(&format!(
+        "target accuracy       {:.1} %  (>= 90 % of those)\n",
+        100.0 * s.target_accuracy
+    ));
+    o.push_str(&format!(
+        "parameter error       median {:.3}, {:.0} % within 15 %\n",
+        s.median_param_error,
+        100.0 * s.param_within_15pct
+    ));
+    o.push_str(&format!(
+        "held-out shrink       median {:.3}, mean {:.3}, {:.0} % >= 0.7\n",
+        s.median_shrink,
+        s.mean_shrink,
+        100.0 * s.shrink_at_least_0_7
+    ));
+    o.push_str(&format!(
+        "false positives       {} in {} none cases (<= 1 in 10)\n",
+        s.none_false_positives, s.none_cases
+    ));
+    o.push_str(&format!(
+        "two-effect cases      {} of {} with both found\n",
+        s.two_both_found, s.two_cases
+    ));
+    if let Some(fl) = s.out_of_library_flagged {
+        o.push_str(&format!(
+            "out-of-library        flagged `no candidate closes it`: {fl}\n"
+        ));
+    }
+    o.push_str(&format!(
+        "time per case         mean {:.2} s, max {:.2} s\n",
+        s.mean_time_s, s.max_time_s
+    ));
+    if let (Some(t), Some((d, r))) = (s.long_flight_time_s, s.long_flight) {
+        o.push_str(&format!(
+            "one {d:.0} s flight at {r:.0} Hz: {t:.1} s (< 60 s)\n"
+        ));
+    }
+    o
 }
 
 /// The default vehicle's NDoF model at the synth options' condition and its sensor noise RMS (SI,
@@ -589,26 +654,7 @@ pub fn run_bench_on(
         (None, None)
     };
     let summary = summarize(&cases, long_t, long_desc);
-    let per_kind = EffectKind::ALL
-        .iter()
-        .filter_map(|&k| {
-            let cs: Vec<&CaseResult> = cases
-                .iter()
-                .filter(|c| c.case == CaseKind::Single && c.truth[0].kind == k)
-                .collect();
-            if cs.is_empty() {
-                return None;
-            }
-            Some(KindRow {
-                kind: k,
-                cases: cs.len(),
-                kind_correct: cs.iter().filter(|c| c.kind_correct).count(),
-                target_correct: cs.iter().filter(|c| c.target_correct).count(),
-                median_param_error: median(cs.iter().filter_map(|c| c.param_error).collect()),
-                median_shrink: median(cs.iter().filter_map(|c| c.shrink).collect()),
-            })
-        })
-        .collect();
+    let per_kind = per_kind_rows(&cases);
     Ok(BenchReport {
         options: opts.clone(),
         model: modal.summary.clone(),
@@ -703,7 +749,32 @@ fn run_case(
     })
 }
 
-fn summarize(
+/// Per-kind rows of the single-effect cases.
+pub fn per_kind_rows(cases: &[CaseResult]) -> Vec<KindRow> {
+    EffectKind::ALL
+        .iter()
+        .filter_map(|&k| {
+            let cs: Vec<&CaseResult> = cases
+                .iter()
+                .filter(|c| c.case == CaseKind::Single && c.truth[0].kind == k)
+                .collect();
+            if cs.is_empty() {
+                return None;
+            }
+            Some(KindRow {
+                kind: k,
+                cases: cs.len(),
+                kind_correct: cs.iter().filter(|c| c.kind_correct).count(),
+                target_correct: cs.iter().filter(|c| c.target_correct).count(),
+                median_param_error: median(cs.iter().filter_map(|c| c.param_error).collect()),
+                median_shrink: median(cs.iter().filter_map(|c| c.shrink).collect()),
+            })
+        })
+        .collect()
+}
+
+/// Headline figures of `cases` (with the optional long-flight timing).
+pub fn summarize(
     cases: &[CaseResult],
     long_t: Option<f64>,
     long_desc: Option<(f64, f64)>,

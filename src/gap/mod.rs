@@ -11,6 +11,7 @@
 pub mod bench;
 pub mod diagnose;
 pub mod effects;
+pub mod simtruth;
 pub mod synth;
 
 use nalgebra::DMatrix;

@@ -169,6 +169,9 @@ pub fn design_inputs(input_names: &[String], o: &SynthOptions) -> InputDesign {
     let pw = 0.25;
     let dspan = o.doublet_spacing_s * ne as f64;
     let t_ms = o.multisine_period_s;
+    // Held-out multisines rotate the harmonic sets between inputs by 3 slots (1 with three or
+    // fewer inputs, where a shift of 3 would give the training waveforms back).
+    let rot = if ne > 3 { 3 } else { 1 };
     let segs: Vec<(&str, SegmentRole, f64, Gen, bool)> = vec![
         (
             "multisine_small",
@@ -207,14 +210,14 @@ pub fn design_inputs(input_names: &[String], o: &SynthOptions) -> InputDesign {
             "multisine_small_ho",
             SegmentRole::HeldOut,
             t_ms,
-            Box::new(|t: f64, s: usize| o.small_amp_rad * ms[(s + 3) % ne].value(t)) as Gen,
+            Box::new(|t: f64, s: usize| o.small_amp_rad * ms[(s + rot) % ne].value(t)) as Gen,
             false,
         ),
         (
             "multisine_large_ho",
             SegmentRole::HeldOut,
             t_ms,
-            Box::new(|t: f64, s: usize| o.large_amp_rad * ms[(s + 3) % ne].value(t)) as Gen,
+            Box::new(|t: f64, s: usize| o.large_amp_rad * ms[(s + rot) % ne].value(t)) as Gen,
             true,
         ),
         (
