@@ -2,7 +2,8 @@
 //! simulator against the dense ZOH simulation, and diagnoses of synthetic flights whose effect is
 //! withheld (one per target family, a "none" case, an out-of-library case). The full >= 60-case
 //! benchmark with the issue's acceptance thresholds is `#[ignore]`d (release build:
-//! `cargo test --release --test gap_diagnosis -- --ignored`).
+//! `cargo test --release --test gap_diagnosis -- --ignored`). The Sim-truth tests at the end fly
+//! the piloted flexible Sim as the truth (src/gap/simtruth.rs).
 
 use std::f64::consts::PI;
 use std::sync::OnceLock;
@@ -11,12 +12,15 @@ use nalgebra::DMatrix;
 use num_complex::Complex64;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use xflex::gap::bench::{default_model, run_bench, BenchOptions};
+use xflex::gap::bench::{default_model, param_error, run_bench, BenchOptions, SimBenchOptions};
 use xflex::gap::diagnose::{diagnose_modal, DiagnoseOptions, Diagnosis};
 use xflex::gap::effects::{
     apply_linear_effects, delay, freeplay, rate_limit, Effect, EffectKind, ModalModel,
 };
+use xflex::gap::replay::ReplayModel;
+use xflex::gap::simtruth::{run_sim_bench, SimTruth, SimTruthBed, SimTruthOptions};
 use xflex::gap::synth::{design_inputs, synth_flight, InputDesign, SynthOptions};
+use xflex::gap::FlightData;
 use xflex::model::ss::StateSpace;
 
 /// A short, light flight for the dev-profile tests: 50 Hz, four excited surfaces.
@@ -414,4 +418,130 @@ fn full_withheld_effect_benchmark_meets_acceptance() {
     assert!(r.summary.cases >= 60 && r.summary.none_cases >= 10);
     let f = r.acceptance_failures();
     assert!(f.is_empty(), "acceptance failures: {f:?}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sim truth (src/gap/simtruth.rs): flights flown by the piloted flexible Sim, so the diagnosis'
+// linear model is not the truth.
+
+/// A short Sim-truth layout for the dev-profile tests: 50 Hz recording, 6 s segments.
+fn small_sim_truth() -> SimTruthOptions {
+    SimTruthOptions {
+        layout: SynthOptions {
+            sample_rate_hz: 50.0,
+            multisine_period_s: 6.0,
+            f_max_hz: 10.0,
+            sweep_s: 6.0,
+            doublet_spacing_s: 1.0,
+            gap_s: 1.5,
+            ..SynthOptions::default()
+        },
+        ..SimTruthOptions::default()
+    }
+}
+
+fn sim_bed() -> &'static SimTruthBed {
+    static B: OnceLock<SimTruthBed> = OnceLock::new();
+    B.get_or_init(|| SimTruthBed::new(&small_sim_truth()).expect("Sim-truth bed"))
+}
+
+fn sim_none_flight() -> &'static FlightData {
+    static F: OnceLock<FlightData> = OnceLock::new();
+    F.get_or_init(|| {
+        sim_bed()
+            .fly(&SimTruth::default(), 21, "none")
+            .expect("Sim flight")
+    })
+}
+
+/// The Sim as it is, diagnosed against the piloted replay: the residual is the sensor noise, so
+/// nothing may be named.
+#[test]
+fn sim_truth_clean_flight_is_no_significant_effect_against_the_piloted_replay() {
+    let d = sim_bed()
+        .diagnose(
+            sim_none_flight(),
+            ReplayModel::Piloted,
+            &DiagnoseOptions::default(),
+        )
+        .expect("diagnosis");
+    assert!(d.verdict.is_empty(), "false positive: {:?}", d.verdict);
+    // At the noise floor (1) within a few standard errors plus 5 % for the noise RMS estimate
+    // (the Sim's own noise against the config's RMS).
+    assert!((d.gap_before - 1.0).abs() < 5.0 * d.gap_standard_error + 0.05);
+}
+
+/// The Sim as it is, diagnosed with the linear NDoF model (the `xflex gap` default): the flexible
+/// Sim and the NDoF model differ by far more than the noise (the open issue-5 discrepancy, up to
+/// 12 % in the sweep), and the diagnosis must not turn that model error into a library effect;
+/// it must say that a gap remains that no candidate closes.
+#[test]
+fn sim_truth_model_error_is_not_reported_as_an_effect() {
+    let d = sim_bed()
+        .diagnose(
+            sim_none_flight(),
+            ReplayModel::Linear,
+            &DiagnoseOptions::default(),
+        )
+        .expect("diagnosis");
+    assert!(d.verdict.is_empty(), "model error named as {:?}", d.verdict);
+    assert!(d.gap_before > 2.0, "gap {}", d.gap_before);
+    assert!(d.no_candidate_closes_it, "{:?}", d.notes);
+}
+
+/// Two withheld effects carried by the Sim's own signal path (an actuator gain through the mixer,
+/// a sensor bias), found against the piloted replay with the issue's acceptance thresholds.
+#[test]
+fn sim_truth_withheld_effects_are_found_against_the_piloted_replay() {
+    let bed = sim_bed();
+    let alpha = bed.model.output_index("alpha").expect("alpha");
+    let cases = [
+        Effect::new(EffectKind::ControlEffectiveness, "WF4L", vec![0.7]),
+        Effect::new(
+            EffectKind::SensorBias,
+            "alpha",
+            vec![6.0 * bed.noise[alpha]],
+        ),
+    ];
+    for (i, truth) in cases.iter().enumerate() {
+        let t = SimTruth {
+            effects: vec![truth.clone()],
+            sensor_delay: None,
+        };
+        let flight = bed.fly(&t, 30 + i as u64, "effect").expect("Sim flight");
+        let d = bed
+            .diagnose(&flight, ReplayModel::Piloted, &DiagnoseOptions::default())
+            .expect("diagnosis");
+        let v = d
+            .verdict
+            .first()
+            .unwrap_or_else(|| panic!("{truth:?}: {:?}", d.notes));
+        assert_eq!(
+            (v.kind, v.target.as_str()),
+            (truth.kind, truth.target.as_str())
+        );
+        // Parameter within 15 % of the effect's size and shrink >= 0.7 (issue acceptance).
+        let e = param_error(truth, v);
+        assert!(
+            e <= 0.15,
+            "{truth:?}: estimate {:?} (error {e:.3})",
+            v.params
+        );
+        assert!(d.shrink.unwrap_or(0.0) >= 0.7, "shrink {:?}", d.shrink);
+    }
+}
+
+/// The Sim-truth benchmark: every kind the Sim carries, "none" cases and a sensor-delay
+/// out-of-library case; the piloted-replay diagnoses meet the issue's acceptance thresholds and
+/// the linear-model diagnoses name no effect in more than 1 of 10 "none" flights.
+#[test]
+#[ignore = "long: run with --release -- --ignored"]
+fn sim_truth_benchmark_meets_acceptance_against_the_piloted_replay() {
+    let r = run_sim_bench(&SimBenchOptions::default()).expect("Sim bench");
+    println!("{}", r.table());
+    assert!(r.summary.none_cases >= 10);
+    let p = r.piloted_summary.as_ref().expect("piloted subset");
+    let f = p.acceptance_failures();
+    assert!(f.is_empty(), "piloted acceptance failures: {f:?}");
+    assert!(r.summary.none_false_positives <= r.summary.none_cases.div_ceil(10));
 }

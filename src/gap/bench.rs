@@ -124,7 +124,7 @@ impl Default for SimBenchOptions {
             per_kind: 4,
             none_cases: 12,
             out_of_library: true,
-            piloted_every: 4,
+            piloted_every: 1,
             threads: 2,
             min_visibility: 0.3,
             only_kinds: Vec::new(),
