@@ -27,7 +27,9 @@
 //!    sigma_i^4` uses the residual autocovariance `R_n` (Bartlett-tapered, from the candidate's
 //!    own held-out residual) and the signature's autocorrelation `R_d`: under "no effect" it is
 //!    N(0, 1) however coloured the noise is. One-sided p-value; a candidate is significant when
-//!    `p < alpha / (shortlist size)` (Bonferroni) and its BIC gain is positive.
+//!    `p < alpha / (shortlist size)` (Bonferroni), its BIC gain is positive, and it closes at
+//!    least `min_step_close` of the current held-out excess over the noise floor (so that model
+//!    error, which no library effect closes, is not named as one).
 //! 5. **Forward selection**: the significant candidate with the largest BIC gain joins the model
 //!    (its parameters fixed), and the search repeats on the new residual, up to `max_effects`,
 //!    stopping when nothing significant remains; an empty verdict is "no significant unmodelled
@@ -70,6 +72,11 @@ pub struct DiagnoseOptions {
     pub threads: usize,
     /// Inputs treated as excited: those whose command RMS exceeds this fraction of the largest.
     pub excited_fraction: f64,
+    /// A candidate joins the model only when it closes at least this fraction of the current
+    /// held-out excess over the noise floor: model error (a nonlinear or differently built truth)
+    /// leaves a large gap that a library effect lowers a little but significantly, and that
+    /// must not be named as the cause (measured on Sim-truth "none" flights, src/gap/simtruth.rs).
+    pub min_step_close: f64,
 }
 
 impl Default for DiagnoseOptions {
@@ -85,6 +92,7 @@ impl Default for DiagnoseOptions {
             excited_fraction: 0.05,
             shortlist_fraction: 0.02,
             threads: 2,
+            min_step_close: 0.2,
         }
     }
 }
@@ -998,6 +1006,9 @@ pub fn diagnose_modal(
         }
         let j_ho_base = ctx.cost(&ctx.ho, &r, None);
         let level = opts.alpha / short.len().max(1) as f64;
+        // The held-out excess over the noise floor (the cost's expectation under noise alone is
+        // the number of finite terms).
+        let excess = (j_ho_base - n_ho).max(0.0);
         let fitted = par_map(&short, opts.threads, |c| {
             let mut c2 = c.clone();
             c2.params = fit(&ctx, &cur, &r, c);
@@ -1022,8 +1033,17 @@ pub fn diagnose_modal(
                 z,
                 improvement: dj / n_ho,
                 screen: c.screen,
-                significant: pv < level && bic > 0.0,
+                significant: pv < level && bic > 0.0 && dj >= opts.min_step_close * excess,
             });
+            if pv < level && bic > 0.0 && dj < opts.min_step_close * excess && debug {
+                eprintln!(
+                    "  {} {}: significant but closes {:.1} % of the excess (< {:.0} %)",
+                    c.kind.name(),
+                    c.target,
+                    100.0 * dj / excess.max(1e-300),
+                    100.0 * opts.min_step_close
+                );
+            }
         }
         scores.sort_by(|a, b| b.score.total_cmp(&a.score));
         if debug {
