@@ -1126,6 +1126,12 @@ pub struct LinearLaw {
     pub speed: Option<(f64, f64)>,
     /// Flight-path gains `(kp 1/s, ki 1/s^2, filter Hz)`, if closed.
     pub gamma: Option<(f64, f64, f64)>,
+    /// The body-freedom-flutter suppression law as flown (`[fcs.bff]` enabled), its sensor blend
+    /// and flap mix resolved: it runs inside the same 200 Hz update and adds its flap command to
+    /// the surfaces, so the linear closure must carry it too.
+    pub bff: Option<crate::fcs::bff::BffLaw>,
+    /// Dynamic pressure at the trim point, Pa (the BFF law's gain schedule).
+    pub qbar_pa: f64,
 }
 
 impl LinearLaw {
@@ -1147,7 +1153,19 @@ impl LinearLaw {
         };
         let ctl = &m.spec.control;
         let base = m.vehicle.fcs.as_ref();
+        let sensor_names: Vec<String> = flown.sensors.iter().map(|s| s.name.clone()).collect();
+        let bff = match params.bff.as_ref().filter(|b| b.enabled) {
+            Some(b) => Some(crate::fcs::bff::BffLaw::new(
+                b,
+                &sensor_names,
+                &flown.actuator_names,
+                1.0 / params.rate_hz,
+            )?),
+            None => None,
+        };
         Ok(Self {
+            bff,
+            qbar_pa: qbar,
             dt_s: 1.0 / params.rate_hz,
             frame_dt_s: 1.0 / flown.rate_hz,
             schedule: (params.design_dynamic_pressure_pa / qbar).clamp(0.25, 4.0),
@@ -1240,6 +1258,16 @@ impl LinearLaw {
             let dv = -(kp + ki * integ) * zoh;
             for &ch in &self.throttle_channels {
                 k[(ch, iv)] += dv;
+            }
+        }
+        // BFF suppression: flap command = + gain x schedule x chain(blend of the raw measured
+        // sensors) (src/fcs/bff.rs `update`), through the same hold.
+        if let Some(b) = &self.bff {
+            let hb = b.discrete_response(freq_hz, t, self.qbar_pa) * zoh;
+            for &(ch, wc) in b.surface_mix() {
+                for &(si, ws) in b.sensor_blend() {
+                    k[(ch, si)] += hb * (wc * ws);
+                }
             }
         }
         k
