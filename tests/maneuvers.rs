@@ -6,7 +6,8 @@
 use std::path::Path;
 
 use xflex::analysis::maneuver::{
-    analyse_tf, default_maneuver_dir, fly, FlyOptions, Maneuver, ManeuverFile, Target,
+    analyse_tf, closed_loop_frf, default_maneuver_dir, fly, ndof_state_space, FlyOptions,
+    LinearLaw, Maneuver, ManeuverFile, Target,
 };
 use xflex::analysis::maneuver_cli::scenario_files;
 use xflex::config::vehicle::{load_vehicle, parse_toml};
@@ -225,40 +226,40 @@ fn gamma_doublet_follows_the_command_and_returns_to_trim() {
     assert!(tr.tracking_gain > 0.5 && tr.tracking_gain < 1.5, "{tr:?}");
 }
 
-/// The symmetric WF4 sweep at 86 KEAS, flown with the law and sensor noise (the full 90 s
-/// sweep), against the closed-loop NDoF model built without elastic modes (the linear twin of
-/// the rigid Sim; with the flexible Sim the comparison moves to the full model). Actuator
-/// freeplay is removed for this check: a dead band is outside any linear model (with the
-/// default 0.05-0.1 deg freeplay the law's small feedback deflections lose effectiveness and
-/// the closed loop departs by up to 0.8 dB / 6 deg at this 1.5 deg input; the report shows it).
+/// The symmetric WF4 sweep at 86 KEAS, flown on the flexible Sim (30 modes) with the law, the
+/// BFF suppression law and sensor noise (the full 90 s sweep), against the full NDoF model closed
+/// with the sampled law (baseline + BFF, `LinearLaw`). Actuator freeplay is removed for this
+/// check: a dead band is outside any linear model (with the default 0.05-0.1 deg freeplay the
+/// law's small feedback deflections lose effectiveness and the closed loop departs by up to 0.8 dB
+/// / 6 deg at this 1.5 deg input; the report shows it).
 ///
-/// Tolerance per coherent point from 0.25 to 8 Hz: `|H_est / H_model - 1| <= 3 eps_r + 0.02`,
-/// `eps_r = sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d))` (Bendat & Piersol, random error of an FRF
-/// estimate; 3 eps_r ~ 99.7 % for each point) plus 2 % of windowing bias: the response's memory
-/// (group delay up to ~0.4 s below 1 Hz, from the model's phase slope) against the 20 s Hann
-/// segment. And the check discriminates: the full NDoF model (30 elastic modes, whose static
-/// aeroelastic loss alone is ~1.6 dB at 0.25 Hz) fails it at most points.
+/// Tolerance per coherent point from 0.25 to 8 Hz: `|H_est / H_model - 1| <= 3 eps_r + 0.02`.
+/// `eps_r = sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d))` is the random error of an H1 estimate from
+/// its coherence `gamma^2` and `n_d` Welch averages (Bendat & Piersol); 3 eps_r ~ 99.7 % for each
+/// point. The 0.02 is the estimator's bias on this log sweep with 20 s Hann segments, measured
+/// without noise (where eps_r -> 0): at most 1.8 % below 8 Hz (7.6 Hz), the same size as the bias
+/// the same estimator shows on the exact ZOH simulation of the NDoF itself; it grows to 1.7 dB at
+/// the 9.5 Hz anti-resonance, hence the 8 Hz top. The check discriminates: the same model closed
+/// without the BFF law fails it at most points.
+///
+/// History: this was ignored while the flexible Sim missed the model by up to 50 %: the linear
+/// closure lacked the BFF law the Sim flies, and the rigid step used the end-of-frame surface
+/// positions (a half-frame lead, O(dt), that the 9.5 Hz anti-resonance magnified to 2.8 dB /
+/// 16 deg at 1 kHz); see docs/states.md "Integration".
 #[test]
-#[ignore = "open discrepancy: the flexible Sim's sweep differs from the closed-loop full NDoF by up to 12 % at 0.25-6.7 Hz (beyond the random error); passes on the rigid Sim; see the issue 5 note"]
 fn wf4_sweep_to_pitch_rate_matches_the_model_within_the_random_error() {
     let mut m = load("sym_sweep_wf4_86keas");
     for a in &mut m.vehicle.actuators {
         a.freeplay_width = 0.0;
     }
     let f = fly(&m, &FlyOptions::default()).unwrap();
-    let primary = if f.n_elastic == 0 {
-        "ndof_rigid"
-    } else {
-        "ndof_full"
-    };
+    assert!(f.n_elastic > 0, "the default vehicle flies flexible");
+    let primary = "ndof_full";
     let tf = analyse_tf(&m, &f).unwrap().unwrap();
-    let model = |name: &str| tf.models.iter().find(|c| c.name == name).unwrap();
-    let within = |name: &str| {
-        let mc = model(name);
+    let within_h = |hm: &[num_complex::Complex64], report: bool| {
         let mut n = 0;
         let mut ok = 0;
-        for k in 0..tf.freq_hz.len() {
-            let fr = tf.freq_hz[k];
+        for (k, (&fr, hmk)) in tf.freq_hz.iter().zip(hm).enumerate() {
             if tf.coherence[k] < tf.coherence_min || !(0.25..=8.0).contains(&fr) {
                 continue;
             }
@@ -266,12 +267,12 @@ fn wf4_sweep_to_pitch_rate_matches_the_model_within_the_random_error() {
                 10f64.powf(tf.mag_db[k] / 20.0),
                 tf.phase_deg[k].to_radians(),
             );
-            let err = (h / mc.h[k] - 1.0).norm();
+            let err = (h / hmk - 1.0).norm();
             let tol = 3.0 * tf.random_error[k] + 0.02;
             n += 1;
             if err <= tol {
                 ok += 1;
-            } else if name == primary {
+            } else if report {
                 println!(
                     "{fr:.2} Hz: error {err:.4} > {tol:.4} (coherence {:.4})",
                     tf.coherence[k]
@@ -280,20 +281,37 @@ fn wf4_sweep_to_pitch_rate_matches_the_model_within_the_random_error() {
         }
         (ok, n)
     };
-    let (ok, n) = within(primary);
+    let (ok, n) = within_h(
+        &tf.models.iter().find(|c| c.name == primary).unwrap().h,
+        true,
+    );
     println!(
         "{primary}: {ok}/{n} coherent points within; errors {:?}",
         tf.errors
     );
     assert!(n >= 40, "coherent band too narrow: {n} points");
     assert_eq!(ok, n, "every coherent point within the bound");
-    // Discrimination: while the Sim is rigid the full flexible model (static aeroelastic loss
-    // ~1.6 dB at 0.25 Hz) must fail the same check.
-    if f.n_elastic == 0 {
-        let (ok_full, n_full) = within("ndof_full");
-        assert!(
-            (ok_full as f64) < 0.5 * n_full as f64,
-            "the full flexible model should be told apart: {ok_full}/{n_full} within"
-        );
-    }
+    // Discrimination: the same full NDoF closed with the baseline law only (the BFF law left
+    // out, as this comparison was before it carried it; at 86 KEAS the BFF loop changes the
+    // response by 5-50 % over 0.25-6.7 Hz) must fail the same check at most points.
+    let mut law = LinearLaw::of(&m, f.trim.tas_mps).unwrap();
+    assert!(law.bff.is_some(), "the vehicle flies the BFF law");
+    law.bff = None;
+    let ss = ndof_state_space(&m, false).unwrap();
+    let h_nobff = closed_loop_frf(
+        &ss,
+        &m.flown_vehicle(),
+        Some(&law),
+        &m.surfaces,
+        m.tf_output.unwrap(),
+        &tf.freq_hz,
+        1.0 / m.vehicle.rate_hz,
+    )
+    .unwrap();
+    let (ok_o, n_o) = within_h(&h_nobff, false);
+    println!("closed without the BFF law: {ok_o}/{n_o} within");
+    assert!(
+        (ok_o as f64) < 0.5 * n_o as f64,
+        "the closure without the BFF law should be told apart: {ok_o}/{n_o} within"
+    );
 }

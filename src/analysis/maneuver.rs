@@ -1279,12 +1279,15 @@ impl LinearLaw {
 /// actuator commands, outputs the sensors, matched to the vehicle by name) with the law `law`:
 /// `y = (I - G_s K)^-1 G_s e u`, times the one-frame hold of the excitation.
 ///
-/// `G_s = G exp(+j w dt)` is the model as the Sim's frame sequence realizes it: within a frame
-/// the rigid body is integrated with the actuator positions reached at the end of the frame, and
-/// the sensors are driven by the truth at the end of the frame, each a half-frame lead over the
-/// continuous chain (measured: a noise-free, small-amplitude open-loop sweep of the rigid Sim
-/// leads the continuous NDoF rigid model by 1.0 ms with the one-frame hold applied, flat to
-/// 10 Hz). At 1 kHz it is 4 deg at 12 Hz.
+/// `G_s = G exp(+j w dt / 2)` is the model as the Sim's frame sequence realizes it: the rigid
+/// body and the elastic block are integrated with the surfaces at the frame's midpoint (second
+/// order, no lead), and each sensor's exact-ZOH filter is driven by the truth at the end of the
+/// frame, a half-frame lead over the continuous chain. Measured on the 86 KEAS WF4 sweep without
+/// noise: with this lead the Sim at 1 kHz and at 2 and 4 kHz give the same estimate to 0.03 dB /
+/// 0.1 deg up to 12 Hz (so the frame adds no error of its own), and the residual against the
+/// model (<= 2 % to 7.6 Hz, 1.7 dB at the 9.5 Hz anti-resonance) is the size of the one the same
+/// Welch estimator makes on the exact ZOH simulation of the open-loop NDoF (its bias on a log
+/// sweep, not the Sim's).
 pub fn closed_loop_frf(
     g: &StateSpace,
     vehicle: &VehicleConfig,
@@ -1321,7 +1324,7 @@ pub fn closed_loop_frf(
     let mut out = Vec::with_capacity(freqs_hz.len());
     for (k, gm) in responses.iter().enumerate() {
         // G in vehicle order, with the Sim's frame lead.
-        let lead = Complex64::from_polar(1.0, omegas[k] * frame_dt_s);
+        let lead = Complex64::from_polar(1.0, 0.5 * omegas[k] * frame_dt_s);
         let gv =
             nalgebra::DMatrix::from_fn(n_sen, n_act, |i, j| gm[(out_idx[i], in_idx[j])] * lead);
         let mut e = nalgebra::DVector::from_element(n_act, Complex64::new(0.0, 0.0));

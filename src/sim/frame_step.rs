@@ -116,6 +116,9 @@ pub struct Sim {
     surf_mid: SurfaceStates,
     /// Elastic loads on the rigid body used for the frame record and sensors.
     elastic_loads: Loads,
+    /// Effective positions the rigid step uses, by channel: surfaces at the frame's midpoint,
+    /// throttles at the end of the frame.
+    mid_positions: Vec<f64>,
     frame: Frame,
 }
 
@@ -388,6 +391,7 @@ impl Sim {
             hold_fuel: opts.hold_fuel,
             surf_mid: [[0.0; 3]; super::MAX_ACTUATORS],
             elastic_loads: Loads::default(),
+            mid_positions: vec![0.0; n_act],
             frame: Frame::default(),
         };
         sim.refresh_effective_positions();
@@ -837,14 +841,22 @@ impl Sim {
             self.model.mass = self.mass_model.at_fuel(0.5 * (fuel0 + self.fuel));
         }
         let fuel_mid = 0.5 * (fuel0 + self.fuel);
-        // 3. Rigid body: implicit midpoint, bounded Newton, with the elastic loads extrapolated
-        //    to the frame's midpoint.
+        // 3. Rigid body: implicit midpoint, bounded Newton, with the surfaces at the frame's
+        //    midpoint (the average of their start and end positions: second order, like the
+        //    elastic block's drive; the end positions would lead by half a frame) and the
+        //    elastic loads extrapolated to the midpoint.
+        for (i, a) in self.actuators.iter().enumerate() {
+            self.mid_positions[i] = match a.spec().kind {
+                ActuatorKind::Surface => self.surf_mid[i][0],
+                ActuatorKind::Throttle => self.effective_positions[i],
+            };
+        }
         let extra = match self.elastic.as_ref() {
             Some(e) => loads_of(e.loads_for_step()),
             None => Loads::default(),
         };
         let model = &self.model;
-        let positions = &self.effective_positions;
+        let positions = &self.mid_positions;
         let thrust = &self.thrust_n;
         let mut f = |x: &RigidVector| model.evaluate_with(x, positions, thrust, &extra).derivative;
         let x0 = self.x;
@@ -860,9 +872,9 @@ impl Sim {
         // 3b. Elastic and lag states: implicit midpoint driven by the rigid midpoint.
         if let Some(el) = self.elastic.as_mut() {
             let xm = (x0 + x1) * 0.5;
-            let evm =
-                self.model
-                    .evaluate_with(&xm, &self.effective_positions, &self.thrust_n, &extra);
+            let evm = self
+                .model
+                .evaluate_with(&xm, &self.mid_positions, &self.thrust_n, &extra);
             let d = rigid_drive(&xm, &evm, fuel_mid);
             if !el.step(self.dt_s, &d, &self.surf_mid) {
                 self.integrator_failures += 1;
