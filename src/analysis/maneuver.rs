@@ -1588,6 +1588,10 @@ pub fn analyse_tf(m: &Maneuver, flight: &Flight) -> anyhow::Result<Option<TfResu
     }))
 }
 
+/// Points per time-history series after min/max decimation: 600 buckets keep every peak of a
+/// 1 kHz record on a plot ~900 px wide and keep a plot near 100 kB.
+const TIME_HISTORY_POINTS: usize = 1200;
+
 /// The time-history plot: the input on top, then each channel (the command overlaid, dashed, on
 /// the channel of the commanded quantity).
 pub fn time_history_svg(m: &Maneuver, flight: &Flight) -> String {
@@ -1602,19 +1606,19 @@ pub fn time_history_svg(m: &Maneuver, flight: &Flight) -> String {
         "time (s)",
     );
     fig.panel_height_px = 150.0;
-    let (xi, yi) = decimate_min_max(&rec.t_s, &rec.input, 3000);
+    let (xi, yi) = decimate_min_max(&rec.t_s, &rec.input, TIME_HISTORY_POINTS);
     fig.panels.push(Panel::new(
         format!("{} ({})", target.describe(), target.unit()),
         vec![Series::line("input", xi, yi).coloured("#000000")],
     ));
     let resp = response_channel(m);
     for (k, c) in m.channels.iter().enumerate() {
-        let (x, y) = decimate_min_max(&rec.t_s, &rec.channels[k], 3000);
+        let (x, y) = decimate_min_max(&rec.t_s, &rec.channels[k], TIME_HISTORY_POINTS);
         let mut series = vec![Series::line(c.key.clone(), x, y)];
         if Some(k) == resp {
             let y0 = rec.channels[k].first().copied().unwrap_or(0.0);
             let cmd: Vec<f64> = rec.input.iter().map(|v| y0 + v).collect();
-            let (xc, yc) = decimate_min_max(&rec.t_s, &cmd, 3000);
+            let (xc, yc) = decimate_min_max(&rec.t_s, &cmd, TIME_HISTORY_POINTS);
             series.push(Series::line("command", xc, yc).coloured("#000000").dashed());
         }
         fig.panels.push(Panel::new(c.label(), series));

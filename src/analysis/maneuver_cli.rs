@@ -38,7 +38,8 @@ pub struct ManeuverArgs {
     /// Do not write the MCAP logs.
     #[arg(long)]
     pub no_log: bool,
-    /// Write every Nth frame to the time-history CSV (default 5: 200 Hz at the 1 kHz frame).
+    /// Write every Nth frame to the time-history CSV (default 5: 200 Hz at the 1 kHz frame; 0:
+    /// no time-history CSV, e.g. for the small committed set in `docs/maneuvers/`).
     #[arg(long, value_name = "N", default_value_t = 5)]
     pub csv_every: usize,
 }
@@ -225,10 +226,12 @@ pub fn run_one(
         Ok(())
     };
     write(format!("{}.svg", m.name), &time_history_svg(&m, &flight))?;
-    write(
-        format!("{}.csv", m.name),
-        &time_history_csv(&m, &flight.rec, csv_every),
-    )?;
+    if csv_every > 0 {
+        write(
+            format!("{}.csv", m.name),
+            &time_history_csv(&m, &flight.rec, csv_every),
+        )?;
+    }
     let tf = analyse_tf(&m, &flight)?;
     if let Some(t) = &tf {
         write(format!("{}_tf.svg", m.name), &bode_svg(&m, t))?;
@@ -249,10 +252,39 @@ pub fn run_one(
     if ctl.speed_loop {
         loops.push("speed");
     }
-    let kind = toml::Value::try_from(&m.spec.input.signal)
-        .ok()
-        .and_then(|v| v.get("kind").and_then(|k| k.as_str().map(String::from)))
+    // The signal's kind and its main parameters, as written in the scenario.
+    let sig = toml::Value::try_from(&m.spec.input.signal).ok();
+    let field = |k: &str| sig.as_ref().and_then(|v| v.get(k).cloned());
+    let mut kind = field("kind")
+        .and_then(|k| k.as_str().map(String::from))
         .unwrap_or_default();
+    for (key, unit) in [
+        ("amplitude", ""),
+        ("pulse_width_s", " s pulses"),
+        ("f0_hz", " Hz"),
+        ("f1_hz", " Hz"),
+        ("sweep", ""),
+    ] {
+        let num = |v: &toml::Value| v.as_float().or(v.as_integer().map(|i| i as f64));
+        if let Some(v) = field(key) {
+            match (num(&v), v.as_str()) {
+                (Some(x), _) if key == "f1_hz" => kind.push_str(&format!("-{x}{unit}")),
+                (Some(x), _) if key == "f0_hz" => kind.push_str(&format!(", {x}")),
+                (Some(x), _) if key == "amplitude" => kind.push_str(&format!(" {x}")),
+                (Some(x), _) => kind.push_str(&format!(", {x}{unit}")),
+                (None, Some(t)) => kind.push_str(&format!(" {t}")),
+                _ => {}
+            }
+        }
+    }
+    if !m.surfaces.is_empty() {
+        let on: Vec<String> = m
+            .surfaces
+            .iter()
+            .map(|&(ch, w)| format!("{w:+} {}", m.vehicle.actuator_names[ch]))
+            .collect();
+        kind.push_str(&format!(" on {}", on.join(" ")));
+    }
     let trim: &TrimSummary = &flight.trim;
     let report = ManeuverReport {
         name: m.name.clone(),
@@ -297,8 +329,8 @@ pub fn run_one(
 }
 
 /// `DIR/index.md`: a table of every manoeuvre summary found in `out` (`*.json` written by
-/// [`run_one`]), with links to the plots.
-pub fn write_index(out: &Path) -> anyhow::Result<PathBuf> {
+/// [`run_one`]), with links to the plots; `regenerate` is the command line that rebuilds it.
+pub fn write_index(out: &Path, regenerate: &str) -> anyhow::Result<PathBuf> {
     let mut reports: Vec<ManeuverReport> = Vec::new();
     for e in std::fs::read_dir(out).with_context(|| format!("reading {}", out.display()))? {
         let p = e?.path();
@@ -314,69 +346,97 @@ pub fn write_index(out: &Path) -> anyhow::Result<PathBuf> {
     let _ = writeln!(s, "# xflex validation manoeuvres\n");
     let _ = writeln!(
         s,
-        "The seed's NDoF validation simulation manoeuvres, flown headlessly at fast pace with the \
-         control law in the loop and sensor noise on (regenerate: `xflex maneuver --all --out \
-         {}`). Each time-history plot shows the programmed input on top and the responses below; \
-         each sweep also has a Bode plot of the transfer function estimated from the simulated \
-         sweep (Welch H1, dots) with its coherence, against the closed-loop NDoF model at the same \
-         condition (built without elastic modes, dashed: the linear twin of the rigid Sim; and the full \
-         model with its 30 elastic modes).\n",
-        out.display()
+        "The seed's NDoF validation simulation manoeuvres (seed 000_d2bbb020b5ecfb77, issue 5 \
+         point 7), flown headlessly at fast pace on the default vehicle as configured (flexible: \
+         30 elastic modes and their aerodynamic lags unless the vehicle file says otherwise), with \
+         the baseline control law, its BFF suppression law and the scenario's outer loops in the \
+         loop, sensor noise and actuator freeplay on. Regenerate: `{regenerate}`.\n\n\
+         Each time-history plot shows the programmed input on top and the responses below \
+         (commands dashed). Each sweep also has a Bode plot of the transfer function estimated \
+         from the simulated sweep (Welch H1 with Hann segments, dots) with its coherence, against \
+         the NDoF model at the same condition closed with the sampled law (baseline + BFF, \
+         200 Hz, zero-order hold; the Sim's half-frame sensor lead included), and a CSV of the \
+         estimate and the model. The error figures are over the coherent band (coherence >= \
+         the threshold); `eps_r` is the estimate's random error from its coherence and number of \
+         averages (Bendat & Piersol), so `rms/eps_r` is about 1.4 when the Sim and the model \
+         differ by random error only. Freeplay (0.05-0.1 deg) is outside the linear model and \
+         dominates the sweeps' difference from it here: tests/maneuvers.rs \
+         (`wf4_sweep_to_pitch_rate_matches_the_model_within_the_random_error`, `--nocapture` \
+         prints the figures) flies the 86 KEAS sweep with it removed and requires every coherent \
+         point from 0.25 to 8 Hz within 3 eps_r + 2 %.\n"
     );
     let _ = writeln!(
         s,
-        "| manoeuvre | KEAS / fuel | input | loops | plot | transfer function | result |\n|---|---|---|---|---|---|---|"
+        "| manoeuvre | condition (KEAS / fuel / ft) | input | loops | plot | headline figures |\n|---|---|---|---|---|---|"
     );
     for r in &reports {
-        let tf_link = r
+        let mut plots = vec![format!("[{0}.svg]({0}.svg)", r.name)];
+        for f in r
             .files
             .iter()
-            .find(|f| f.ends_with("_tf.svg"))
-            .map(|f| format!("[{f}]({f})"))
-            .unwrap_or_else(|| "-".into());
+            .filter(|f| f.ends_with("_tf.svg") || f.ends_with("_tf.csv"))
+        {
+            plots.push(format!("[{f}]({f})"));
+        }
         let result = if let Some(t) = &r.tf {
             let e: Vec<String> = t
                 .errors
                 .iter()
                 .map(|e| {
                     format!(
-                        "{}: {:.2} dB / {:.1} deg RMS",
-                        e.model, e.rms_mag_db, e.rms_phase_deg
+                        "vs {}: {:.2} dB / {:.1} deg RMS (max {:.2} dB / {:.1} deg), \
+                         rms/eps_r {:.2}, {:.0} % of points within 3 eps_r",
+                        e.model,
+                        e.rms_mag_db,
+                        e.rms_phase_deg,
+                        e.max_mag_db,
+                        e.max_phase_deg,
+                        e.rms_normalized,
+                        100.0 * e.within_3_sigma
                     )
                 })
                 .collect();
             format!(
-                "coherent (gamma^2 >= {}) {:.2}-{:.2} Hz, {}",
+                "{}: coherent (gamma^2 >= {}) {:.2}-{:.2} Hz, {} of {} points, {} averages; {}",
+                t.pair,
                 t.coherence_min,
                 t.coherent_band_hz[0],
                 t.coherent_band_hz[1],
+                t.n_coherent,
+                t.n_freqs,
+                t.n_averages,
                 e.join("; ")
             )
         } else if let Some(tr) = &r.tracking {
             format!(
-                "{}: peak {:+.2}/{:+.2} {} for {:.2}, final {:+.2}, settles {}",
+                "{}: peak {:+.2} / {:+.2} {} for a {:.2} {} input, tracking gain {:.2}, \
+                 final {:+.2}, settles {}",
                 tr.response,
                 tr.response_max,
                 tr.response_min,
                 tr.unit,
                 tr.input_peak,
+                tr.unit,
+                tr.tracking_gain,
                 tr.final_offset,
-                tr.settle_s.map_or("not within record".into(), |v| format!(
-                    "{v:.1} s after input"
-                ))
+                tr.settle_s
+                    .map_or("not within the record".into(), |v| format!(
+                        "{v:.1} s after the input (10 % band)"
+                    ))
             )
         } else {
             "-".into()
         };
-        let plot = format!("{}.svg", r.name);
         let _ = writeln!(
             s,
-            "| {} | {:.0} / {:.0} % | {} | {} | [{plot}]({plot}) | {tf_link} | {result} |",
+            "| {} | {:.0} / {:.0} % / {:.0} | {} | {} | {} | {result} |",
             r.title,
             r.condition[0],
             100.0 * r.condition[1],
+            r.condition[2],
             r.input,
-            r.loops
+            r.loops,
+            plots.join(" ")
         );
     }
     let p = out.join("index.md");
@@ -421,7 +481,25 @@ pub fn maneuver_command(args: &ManeuverArgs) -> anyhow::Result<String> {
         }
         reports.push(r);
     }
-    let index = write_index(&args.out)?;
+    let mut regenerate = format!(
+        "xflex maneuver {} --out {}",
+        if args.all {
+            "--all".to_string()
+        } else {
+            args.name.clone().unwrap_or_default()
+        },
+        args.out.display()
+    );
+    if args.no_log {
+        regenerate.push_str(" --no-log");
+    }
+    if args.csv_every != 5 {
+        regenerate.push_str(&format!(" --csv-every {}", args.csv_every));
+    }
+    if let Some(d) = args.duration_s {
+        regenerate.push_str(&format!(" --duration-s {d}"));
+    }
+    let index = write_index(&args.out, &regenerate)?;
     if args.json {
         return Ok(serde_json::to_string_pretty(&reports)? + "\n");
     }
