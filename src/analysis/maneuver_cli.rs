@@ -289,7 +289,14 @@ pub fn run_one(
     let report = ManeuverReport {
         name: m.name.clone(),
         title: m.spec.title.clone(),
-        scenario: m.path.display().to_string(),
+        // Relative to the repository when inside it, so the committed summaries do not name
+        // the machine's checkout.
+        scenario: m
+            .path
+            .strip_prefix(env!("CARGO_MANIFEST_DIR"))
+            .unwrap_or(&m.path)
+            .display()
+            .to_string(),
         condition: [c.keas, c.fuel_fraction, c.altitude_ft],
         input: format!(
             "{} {kind}",
