@@ -1126,6 +1126,12 @@ pub struct LinearLaw {
     pub speed: Option<(f64, f64)>,
     /// Flight-path gains `(kp 1/s, ki 1/s^2, filter Hz)`, if closed.
     pub gamma: Option<(f64, f64, f64)>,
+    /// The body-freedom-flutter suppression law as flown (`[fcs.bff]` enabled), its sensor blend
+    /// and flap mix resolved: it runs inside the same 200 Hz update and adds its flap command to
+    /// the surfaces, so the linear closure must carry it too.
+    pub bff: Option<crate::fcs::bff::BffLaw>,
+    /// Dynamic pressure at the trim point, Pa (the BFF law's gain schedule).
+    pub qbar_pa: f64,
 }
 
 impl LinearLaw {
@@ -1147,7 +1153,19 @@ impl LinearLaw {
         };
         let ctl = &m.spec.control;
         let base = m.vehicle.fcs.as_ref();
+        let sensor_names: Vec<String> = flown.sensors.iter().map(|s| s.name.clone()).collect();
+        let bff = match params.bff.as_ref().filter(|b| b.enabled) {
+            Some(b) => Some(crate::fcs::bff::BffLaw::new(
+                b,
+                &sensor_names,
+                &flown.actuator_names,
+                1.0 / params.rate_hz,
+            )?),
+            None => None,
+        };
         Ok(Self {
+            bff,
+            qbar_pa: qbar,
             dt_s: 1.0 / params.rate_hz,
             frame_dt_s: 1.0 / flown.rate_hz,
             schedule: (params.design_dynamic_pressure_pa / qbar).clamp(0.25, 4.0),
@@ -1242,6 +1260,16 @@ impl LinearLaw {
                 k[(ch, iv)] += dv;
             }
         }
+        // BFF suppression: flap command = + gain x schedule x chain(blend of the raw measured
+        // sensors) (src/fcs/bff.rs `update`), through the same hold.
+        if let Some(b) = &self.bff {
+            let hb = b.discrete_response(freq_hz, t, self.qbar_pa) * zoh;
+            for &(ch, wc) in b.surface_mix() {
+                for &(si, ws) in b.sensor_blend() {
+                    k[(ch, si)] += hb * (wc * ws);
+                }
+            }
+        }
         k
     }
 }
@@ -1251,12 +1279,15 @@ impl LinearLaw {
 /// actuator commands, outputs the sensors, matched to the vehicle by name) with the law `law`:
 /// `y = (I - G_s K)^-1 G_s e u`, times the one-frame hold of the excitation.
 ///
-/// `G_s = G exp(+j w dt)` is the model as the Sim's frame sequence realizes it: within a frame
-/// the rigid body is integrated with the actuator positions reached at the end of the frame, and
-/// the sensors are driven by the truth at the end of the frame, each a half-frame lead over the
-/// continuous chain (measured: a noise-free, small-amplitude open-loop sweep of the rigid Sim
-/// leads the continuous NDoF rigid model by 1.0 ms with the one-frame hold applied, flat to
-/// 10 Hz). At 1 kHz it is 4 deg at 12 Hz.
+/// `G_s = G exp(+j w dt / 2)` is the model as the Sim's frame sequence realizes it: the rigid
+/// body and the elastic block are integrated with the surfaces at the frame's midpoint (second
+/// order, no lead), and each sensor's exact-ZOH filter is driven by the truth at the end of the
+/// frame, a half-frame lead over the continuous chain. Measured on the 86 KEAS WF4 sweep without
+/// noise: with this lead the Sim at 1 kHz and at 2 and 4 kHz give the same estimate to 0.03 dB /
+/// 0.1 deg up to 12 Hz (so the frame adds no error of its own), and the residual against the
+/// model (<= 2 % to 7.6 Hz, 1.7 dB at the 9.5 Hz anti-resonance) is the size of the one the same
+/// Welch estimator makes on the exact ZOH simulation of the open-loop NDoF (its bias on a log
+/// sweep, not the Sim's).
 pub fn closed_loop_frf(
     g: &StateSpace,
     vehicle: &VehicleConfig,
@@ -1293,7 +1324,7 @@ pub fn closed_loop_frf(
     let mut out = Vec::with_capacity(freqs_hz.len());
     for (k, gm) in responses.iter().enumerate() {
         // G in vehicle order, with the Sim's frame lead.
-        let lead = Complex64::from_polar(1.0, omegas[k] * frame_dt_s);
+        let lead = Complex64::from_polar(1.0, 0.5 * omegas[k] * frame_dt_s);
         let gv =
             nalgebra::DMatrix::from_fn(n_sen, n_act, |i, j| gm[(out_idx[i], in_idx[j])] * lead);
         let mut e = nalgebra::DVector::from_element(n_act, Complex64::new(0.0, 0.0));
@@ -1557,6 +1588,10 @@ pub fn analyse_tf(m: &Maneuver, flight: &Flight) -> anyhow::Result<Option<TfResu
     }))
 }
 
+/// Points per time-history series after min/max decimation: 600 buckets keep every peak of a
+/// 1 kHz record on a plot ~900 px wide and keep a plot near 100 kB.
+const TIME_HISTORY_POINTS: usize = 1200;
+
 /// The time-history plot: the input on top, then each channel (the command overlaid, dashed, on
 /// the channel of the commanded quantity).
 pub fn time_history_svg(m: &Maneuver, flight: &Flight) -> String {
@@ -1571,19 +1606,19 @@ pub fn time_history_svg(m: &Maneuver, flight: &Flight) -> String {
         "time (s)",
     );
     fig.panel_height_px = 150.0;
-    let (xi, yi) = decimate_min_max(&rec.t_s, &rec.input, 3000);
+    let (xi, yi) = decimate_min_max(&rec.t_s, &rec.input, TIME_HISTORY_POINTS);
     fig.panels.push(Panel::new(
         format!("{} ({})", target.describe(), target.unit()),
         vec![Series::line("input", xi, yi).coloured("#000000")],
     ));
     let resp = response_channel(m);
     for (k, c) in m.channels.iter().enumerate() {
-        let (x, y) = decimate_min_max(&rec.t_s, &rec.channels[k], 3000);
+        let (x, y) = decimate_min_max(&rec.t_s, &rec.channels[k], TIME_HISTORY_POINTS);
         let mut series = vec![Series::line(c.key.clone(), x, y)];
         if Some(k) == resp {
             let y0 = rec.channels[k].first().copied().unwrap_or(0.0);
             let cmd: Vec<f64> = rec.input.iter().map(|v| y0 + v).collect();
-            let (xc, yc) = decimate_min_max(&rec.t_s, &cmd, 3000);
+            let (xc, yc) = decimate_min_max(&rec.t_s, &cmd, TIME_HISTORY_POINTS);
             series.push(Series::line("command", xc, yc).coloured("#000000").dashed());
         }
         fig.panels.push(Panel::new(c.label(), series));
