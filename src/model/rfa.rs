@@ -101,23 +101,152 @@ pub fn fit_roger(table: &GafTable, n_lags: usize, rule: LagRule) -> Result<Roger
     match rule {
         LagRule::Karpel => fit_roger_with_roots(table, &lag_roots(k_max, n_lags)),
         LagRule::GridOptimised => {
-            let mut best: Option<RogerRfa> = None;
+            // Screen every family by its largest element error computed from the least-squares
+            // projection alone (no coefficient unpacking, no complex evaluation: ~100x cheaper
+            // than a full fit), then fit the winner once. The criterion is the one a full fit
+            // reports (`max_fit_error`), so the same roots win up to round-off ties.
+            let screen = FitScreen::new(table, n_lags)?;
+            let mut best: Option<(f64, Vec<f64>)> = None;
             for ib in 0..40 {
                 let b1 = 0.005 * k_max * (100.0f64).powf(ib as f64 / 39.0);
                 for ir in 0..14 {
                     let r = 1.5 + 0.5 * ir as f64;
                     let betas: Vec<f64> = (0..n_lags).map(|j| b1 * r.powi(j as i32)).collect();
-                    let fit = fit_roger_with_roots(table, &betas)?;
-                    if best
-                        .as_ref()
-                        .is_none_or(|b| fit.max_fit_error() < b.max_fit_error())
-                    {
-                        best = Some(fit);
+                    let e = screen.max_fit_error(&betas);
+                    if best.as_ref().is_none_or(|(b, _)| e < *b) {
+                        best = Some((e, betas));
                     }
                 }
             }
-            best.ok_or(RfaError::Solve)
+            let (_, betas) = best.ok_or(RfaError::Solve)?;
+            fit_roger_with_roots(table, &betas)
         }
+    }
+}
+
+/// Singular values below this are dropped by the least-squares solve (pseudo-inverse).
+const LSQ_SV_TOL: f64 = 1e-13;
+
+/// Weighted design matrix of the Roger fit for `betas` on the positive `ks`: rows (Re, Im) per
+/// k, columns A1, A2, lags.
+fn design_matrix(ks_pos: &[f64], betas: &[f64]) -> DMatrix<f64> {
+    let nu = 2 + betas.len();
+    let mut x = DMatrix::<f64>::zeros(2 * ks_pos.len(), nu);
+    for (r, &k) in ks_pos.iter().enumerate() {
+        x[(2 * r, 1)] = -k * k;
+        x[(2 * r + 1, 0)] = k;
+        for (j, &b) in betas.iter().enumerate() {
+            let d = k * k + b * b;
+            x[(2 * r, 2 + j)] = k * k / d;
+            x[(2 * r + 1, 2 + j)] = k * b / d;
+        }
+        let w = fit_weight(k);
+        for c in 0..nu {
+            x[(2 * r, c)] *= w;
+            x[(2 * r + 1, c)] *= w;
+        }
+    }
+    x
+}
+
+/// The lag-root-independent part of the fit-error computation, for screening many root sets:
+/// the weighted right-hand sides of the non-zero elements, their squared norms, the `k = 0`
+/// residual (`A0 = Re Q(0)` leaves `Im Q(0)`) and each element's peak `w(k) |Q|`.
+struct FitScreen {
+    ks_pos: Vec<f64>,
+    n_k: usize,
+    /// Weighted right-hand sides, one column per element with a non-zero peak.
+    y: DMatrix<f64>,
+    /// `|y_e|^2 + (w(0) Im Q_e(0))^2` per kept element.
+    ss_total: Vec<f64>,
+    /// Peak `w(k) |Q_e|` per kept element.
+    peak: Vec<f64>,
+}
+
+impl FitScreen {
+    fn new(table: &GafTable, n_lags: usize) -> Result<Self, RfaError> {
+        let pos: Vec<usize> = (0..table.ks.len()).filter(|&i| table.ks[i] > 0.0).collect();
+        let nu = 2 + n_lags;
+        if table.ks.first() != Some(&0.0) || table.q.len() != table.ks.len() || 2 * pos.len() < nu {
+            return Err(RfaError::BadTable {
+                needed: nu.div_ceil(2),
+                reason: format!("got ks = {:?}", table.ks),
+            });
+        }
+        let n = table.q[0].nrows();
+        let mut elems = Vec::new();
+        let mut peak = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                let pk = table
+                    .q
+                    .iter()
+                    .zip(&table.ks)
+                    .map(|(q, &k)| fit_weight(k) * q[(i, j)].norm())
+                    .fold(0.0, f64::max);
+                if pk > 0.0 {
+                    elems.push((i, j));
+                    peak.push(pk);
+                }
+            }
+        }
+        let mut y = DMatrix::<f64>::zeros(2 * pos.len(), elems.len());
+        let mut ss_total = vec![0.0; elems.len()];
+        let w0 = fit_weight(0.0);
+        for (e, &(i, j)) in elems.iter().enumerate() {
+            let a0 = table.q[0][(i, j)].re;
+            for (r, &ik) in pos.iter().enumerate() {
+                let qv = table.q[ik][(i, j)];
+                let w = fit_weight(table.ks[ik]);
+                y[(2 * r, e)] = w * (qv.re - a0);
+                y[(2 * r + 1, e)] = w * qv.im;
+            }
+            ss_total[e] = y.column(e).norm_squared() + (w0 * table.q[0][(i, j)].im).powi(2);
+        }
+        Ok(Self {
+            ks_pos: pos.iter().map(|&i| table.ks[i]).collect(),
+            n_k: table.ks.len(),
+            y,
+            ss_total,
+            peak,
+        })
+    }
+
+    /// Largest normalised element fit error of the Roger fit with roots `betas`: the residual of
+    /// the weighted least squares is `|y_e|^2 - |U^T y_e|^2` (U: left singular vectors kept by the
+    /// solve), the same quantity [`RogerRfa::fit_error`] measures by evaluating the fit.
+    fn max_fit_error(&self, betas: &[f64]) -> f64 {
+        let x = design_matrix(&self.ks_pos, betas);
+        let svd = x.svd(true, false);
+        let u = svd.u.expect("svd computed with u");
+        let keep: Vec<usize> = (0..svd.singular_values.len())
+            .filter(|&c| svd.singular_values[c] > LSQ_SV_TOL)
+            .collect();
+        let nr = self.y.nrows();
+        let nk = keep.len();
+        // U^T row by row (ut[r * nk + c] = U[r, keep[c]]) so one pass over an element's rows feeds
+        // all `nk` dot products as independent accumulation chains; nalgebra's dynamic product
+        // goes through gemv column by column and costs several times more here.
+        let mut ut = vec![0.0; nr * nk];
+        for (c, &kc) in keep.iter().enumerate() {
+            for r in 0..nr {
+                ut[r * nk + c] = u[(r, kc)];
+            }
+        }
+        let mut acc = vec![0.0; nk];
+        let mut worst: f64 = 0.0;
+        for (e, y_e) in self.y.as_slice().chunks_exact(nr).enumerate() {
+            acc.iter_mut().for_each(|a| *a = 0.0);
+            for (yr, ur) in y_e.iter().zip(ut.chunks_exact(nk)) {
+                for (a, u) in acc.iter_mut().zip(ur) {
+                    *a += u * yr;
+                }
+            }
+            let proj: f64 = acc.iter().map(|d| d * d).sum();
+            let ss = (self.ss_total[e] - proj).max(0.0);
+            worst = worst.max((ss / self.n_k as f64).sqrt() / self.peak[e]);
+        }
+        worst
     }
 }
 
@@ -136,23 +265,9 @@ pub fn fit_roger_with_roots(table: &GafTable, betas: &[f64]) -> Result<RogerRfa,
     let a0 = table.q[0].map(|z| z.re);
     // Design matrix: rows (Re, Im) per positive k; columns A1, A2, lags.
     let nr = 2 * pos.len();
-    let mut x = DMatrix::<f64>::zeros(nr, nu);
+    let ks_pos: Vec<f64> = pos.iter().map(|&i| table.ks[i]).collect();
+    let x = design_matrix(&ks_pos, betas);
     let wt = fit_weight;
-    for (r, &ik) in pos.iter().enumerate() {
-        let k = table.ks[ik];
-        x[(2 * r, 1)] = -k * k;
-        x[(2 * r + 1, 0)] = k;
-        for (j, &b) in betas.iter().enumerate() {
-            let d = k * k + b * b;
-            x[(2 * r, 2 + j)] = k * k / d;
-            x[(2 * r + 1, 2 + j)] = k * b / d;
-        }
-        let w = wt(k);
-        for c in 0..nu {
-            x[(2 * r, c)] *= w;
-            x[(2 * r + 1, c)] *= w;
-        }
-    }
     // Right-hand sides: one column per element (i, j), index i + n*j.
     let mut y = DMatrix::<f64>::zeros(nr, n * n);
     for (r, &ik) in pos.iter().enumerate() {
@@ -166,7 +281,7 @@ pub fn fit_roger_with_roots(table: &GafTable, betas: &[f64]) -> Result<RogerRfa,
         }
     }
     let svd = x.clone().svd(true, true);
-    let coef = svd.solve(&y, 1e-13).map_err(|_| RfaError::Solve)?;
+    let coef = svd.solve(&y, LSQ_SV_TOL).map_err(|_| RfaError::Solve)?;
     let unpack = |u: usize| DMatrix::from_fn(n, n, |i, j| coef[(u, i + n * j)]);
     let mut rfa = RogerRfa {
         a0,
@@ -345,6 +460,45 @@ mod tests {
             }
         }
         assert!(worst < 0.01, "worst low-k relative error {worst}");
+    }
+
+    /// The lag-root screen measures what a full fit reports: for several root sets its largest
+    /// element error equals `fit_roger_with_roots(..).max_fit_error()` to round-off (the same
+    /// least-squares residual computed by projection instead of by evaluating the fit), and the
+    /// grid search picks exactly the roots the exhaustive search over full fits picks.
+    #[test]
+    fn lag_screen_matches_full_fits() {
+        let t = table();
+        let screen = FitScreen::new(&t, 3).unwrap();
+        for betas in [[0.01, 0.05, 0.2], [0.1, 0.3, 0.9], [0.02, 0.16, 1.28]] {
+            let full = fit_roger_with_roots(&t, &betas).unwrap().max_fit_error();
+            let fast = screen.max_fit_error(&betas);
+            // Round-off of |y|^2 - |U^T y|^2 relative to |y|^2 ~ 1e-16, error^2 ~ 1e-6 of it.
+            assert!(
+                (fast - full).abs() < 1e-6 * full,
+                "{betas:?}: {fast} vs {full}"
+            );
+        }
+        let k_max = 1.5;
+        let mut best: Option<RogerRfa> = None;
+        for ib in 0..40 {
+            let b1 = 0.005 * k_max * (100.0f64).powf(ib as f64 / 39.0);
+            for ir in 0..14 {
+                let r = 1.5 + 0.5 * ir as f64;
+                let betas: Vec<f64> = (0..3).map(|j| b1 * r.powi(j as i32)).collect();
+                let fit = fit_roger_with_roots(&t, &betas).unwrap();
+                if best
+                    .as_ref()
+                    .is_none_or(|b| fit.max_fit_error() < b.max_fit_error())
+                {
+                    best = Some(fit);
+                }
+            }
+        }
+        let exhaustive = best.unwrap();
+        let fast = fit_roger(&t, 3, LagRule::GridOptimised).unwrap();
+        assert_eq!(fast.betas, exhaustive.betas);
+        assert_eq!(fast.a1, exhaustive.a1);
     }
 
     /// The minimum-state form reproduces the lag sum exactly (algebraic identity).
