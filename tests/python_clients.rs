@@ -3,6 +3,9 @@
 //! default because they need `pip install pymavlink mcap`; CI runs them with
 //! `cargo test --test python_clients -- --ignored`.
 
+mod common;
+
+use std::io::BufRead;
 use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
@@ -12,6 +15,9 @@ const XFLEX: &str = env!("CARGO_BIN_EXE_xflex");
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// Actuator channels of the default vehicle (config/x56/actuators.toml); BFL is channel 0.
 const N_ACT: usize = 12;
+/// Hang guard for ready lines (xflex's and the decoder's): a healthy start takes well under a
+/// second; a loaded 2-core CI box in the dev profile several.
+const READY_TIMEOUT: Duration = Duration::from_secs(60);
 
 fn free_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0")
@@ -59,7 +65,7 @@ fn f64_at(d: &[u8], o: usize) -> f64 {
 fn pymavlink_manual_control_moves_the_pitch_surfaces_and_mcap_reader_counts_frames() {
     let port = free_port();
     let log = tmp("mav").join("mav.mcap");
-    let child = xflex(&[
+    let mut child = xflex(&[
         "run",
         "--duration",
         "8",
@@ -75,9 +81,8 @@ fn pymavlink_manual_control_moves_the_pitch_surfaces_and_mcap_reader_counts_fram
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    // Give the binary time to build the vehicle and bind (packets before that are lost): the
-    // flexible vehicle's aeroelastic build takes ~1-2 s in the dev profile.
-    std::thread::sleep(Duration::from_millis(3000));
+    // Wait until the binary has built the vehicle and bound its port (its ready line).
+    let watch = common::wait_ready(&mut child, READY_TIMEOUT);
     // Garbage first: random bytes, a truncated MAVLink frame, a native packet with NaN pitch.
     let junk = UdpSocket::bind("127.0.0.1:0").unwrap();
     let to = ("127.0.0.1", port);
@@ -110,7 +115,7 @@ fn pymavlink_manual_control_moves_the_pitch_surfaces_and_mcap_reader_counts_fram
     ]);
     ok(&client);
     let out = child.wait_with_output().unwrap();
-    ok(&out);
+    assert!(out.status.success(), "{}", watch.text());
     let sum: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let p = &sum["packets"];
     assert!(p["accepted"].as_u64().unwrap() >= 20, "{p}");
@@ -167,7 +172,7 @@ fn pymavlink_manual_control_moves_the_pitch_surfaces_and_mcap_reader_counts_fram
 #[ignore = "needs python3"]
 fn python_struct_decoder_reads_sensible_fgnetfdm_from_the_real_vehicle() {
     let port = free_port();
-    let child = Command::new("python3")
+    let mut child = Command::new("python3")
         .current_dir(ROOT)
         .args([
             "tests/clients/fgnetfdm_decode.py",
@@ -179,9 +184,21 @@ fn python_struct_decoder_reads_sensible_fgnetfdm_from_the_real_vehicle() {
             "10",
         ])
         .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
+    // The decoder says when its socket is bound (packets before that would be lost).
+    let (tx, rx) = std::sync::mpsc::channel();
+    let err = child.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            if line.starts_with("fgnetfdm_decode: listening") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    rx.recv_timeout(READY_TIMEOUT)
+        .expect("the decoder printed its listening line");
     let run = xflex(&[
         "run",
         "--duration",

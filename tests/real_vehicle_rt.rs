@@ -25,6 +25,10 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// Hang guard for the ready line: start-up is well under a second; a loaded 2-core CI box in
+/// the dev profile may take several, and a healthy run never waits this long.
+const READY_TIMEOUT: Duration = Duration::from_secs(60);
+
 fn xflex() -> Command {
     let mut c = Command::new(XFLEX);
     c.current_dir(ROOT);
@@ -179,7 +183,7 @@ fn instructor_port_applies_signed_commands_and_logs_rejections_with_frame_number
         std::fs::set_permissions(&secret_file, std::fs::Permissions::from_mode(0o600)).unwrap();
     }
     let port = free_udp_port();
-    let child = xflex()
+    let mut child = xflex()
         .args([
             "run",
             "--duration",
@@ -196,6 +200,7 @@ fn instructor_port_applies_signed_commands_and_logs_rejections_with_frame_number
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    let watch = common::wait_ready(&mut child, READY_TIMEOUT);
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(300)))
         .unwrap();
@@ -214,8 +219,8 @@ fn instructor_port_applies_signed_commands_and_logs_rejections_with_frame_number
         (sign(secret, stuck), "ok 1"),
         (sign(secret, stuck), "rejected replay"),
     ];
-    // The process needs a moment to build the vehicle and bind; resend the first line until
-    // the port answers (a UDP datagram to an unbound port is simply lost).
+    // The port is bound (ready line seen); resend the first line until it answers all the same,
+    // since a datagram or its reply can be lost on a loaded machine.
     let t0 = Instant::now();
     let mut buf = [0u8; 256];
     loop {
@@ -242,11 +247,7 @@ fn instructor_port_applies_signed_commands_and_logs_rejections_with_frame_number
     assert_eq!(&buf[..n], b"ok 2");
 
     let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", watch.text());
     let sum: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let c = &sum["commands"];
     assert_eq!(c["accepted"], 2, "{c}");
@@ -329,19 +330,13 @@ fn kill_9_mid_run_leaves_all_but_about_the_last_second_recoverable() {
         .args(["run", "--duration", "30", "--log"])
         .arg(&log)
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // The run starts after the vehicle is built and the log header is written: wait for the
-    // file, then let it run ~2.5 s of wall time.
-    let t_wait = Instant::now();
-    while !log.exists() {
-        assert!(
-            t_wait.elapsed() < Duration::from_secs(20),
-            "no log file appeared"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    // The run starts after the vehicle is built and the log header is written (ready line), then
+    // let it run ~2.5 s of wall time.
+    let _watch = common::wait_ready(&mut child, READY_TIMEOUT);
+    assert!(log.exists(), "ready but no log file");
     let t_start = Instant::now();
     std::thread::sleep(Duration::from_millis(2500));
     // SIGKILL: no handler runs, nothing is flushed on the way out.
@@ -403,7 +398,7 @@ fn native_packets_move_the_pitch_surfaces_and_garbage_is_counted() {
     let dir = tmp("native");
     let log = dir.join("native.mcap");
     let port = free_udp_port();
-    let child = xflex()
+    let mut child = xflex()
         .args([
             "run",
             "--duration",
@@ -422,11 +417,8 @@ fn native_packets_move_the_pitch_surfaces_and_garbage_is_counted() {
         .unwrap();
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     let to = ("127.0.0.1", port);
-    // Start-up (vehicle build including the aeroelastic model of the flexible default vehicle,
-    // ~1-2 s in the dev profile, then the bind) is under the 3 s we wait on a loaded machine;
-    // packets sent before the bind are lost, which is fine: we send for a further 0.8 s of the
-    // 5 s run.
-    std::thread::sleep(Duration::from_millis(3000));
+    // Wait for the ready line (vehicle built, port bound): no packet is lost to an unbound port.
+    let watch = common::wait_ready(&mut child, READY_TIMEOUT);
     let mut nan = common::native_packet(1_000_000, 0.0);
     nan[20..24].copy_from_slice(&f32::NAN.to_le_bytes());
     let nan_crc = xflex::net::crc::crc32(&nan[0..44]);
@@ -444,11 +436,7 @@ fn native_packets_move_the_pitch_surfaces_and_garbage_is_counted() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", watch.text());
     let sum: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let p = &sum["packets"];
     assert!(p["accepted"].as_u64().unwrap() >= 20, "{p}");

@@ -132,9 +132,14 @@ fn loopback_run_applies_native_input_and_survives_garbage() {
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");
     let target = addr.clone();
+    // run_command tells when the port is bound and the loop starts: send only then, instead of
+    // hoping a fixed sleep was long enough.
+    let (ready_tx, ready_rx) = crossbeam_channel::bounded(1);
     let sender = std::thread::spawn(move || {
         let s = UdpSocket::bind("127.0.0.1:0").unwrap();
-        std::thread::sleep(Duration::from_millis(100));
+        ready_rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("run_command signals ready");
         let mut nan = StickPacket {
             sequence: 1000,
             ..Default::default()
@@ -164,6 +169,7 @@ fn loopback_run_applies_native_input_and_survives_garbage() {
         link_timeout_s: 5.0,
         log: Some(log.clone()),
         handle_signals: false,
+        ready: Some(ready_tx),
         ..Default::default()
     };
     let sum = run_command(Box::new(OscillatorStepper::new(0.001)), &opts).unwrap();

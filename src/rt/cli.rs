@@ -87,7 +87,16 @@ pub struct RunOptions {
     /// The `--elastic-modes` choice the simulation was built with (recorded in the log metadata;
     /// the Sim itself takes [`parse_elastic_modes`]'s result in its `SimOptions`).
     pub elastic_modes: Option<String>,
+    /// Told once (one `()`) when every socket is bound, the log is open and the frame loop is
+    /// about to start: an in-process caller's deterministic "ready" signal. The same moment is
+    /// announced on stderr as one line starting with [`READY_LINE_PREFIX`] for other processes.
+    pub ready: Option<crossbeam_channel::Sender<()>>,
 }
+
+/// Start of the one stderr line `run_command` prints when its sockets are bound and the frame
+/// loop starts (`xflex: ready rate_hz=.. frames=.. listen=.. command=..`): tests and scripts wait
+/// for it instead of sleeping through the vehicle build.
+pub const READY_LINE_PREFIX: &str = "xflex: ready";
 
 /// Parses `--elastic-modes`: `all` (every basis mode), `rigid` or `0` (the rigid 6-DoF), a count
 /// `N` (the lowest N modes by frequency), or a comma list of 1-based basis mode numbers
@@ -151,6 +160,7 @@ impl Default for RunOptions {
             handle_signals: true,
             metadata: BTreeMap::new(),
             elastic_modes: None,
+            ready: None,
         }
     }
 }
@@ -408,6 +418,18 @@ pub fn run_command(
         if let Some(s) = log_sender.as_mut() {
             s.set_blocking(true);
         }
+    }
+    let show = |a: Option<SocketAddr>| match (a, opts.headless) {
+        (Some(a), false) => a.to_string(),
+        _ => "none".into(),
+    };
+    eprintln!(
+        "{READY_LINE_PREFIX} rate_hz={rate_hz} frames={n_slots} listen={} command={}",
+        show(opts.listen),
+        show(opts.command)
+    );
+    if let Some(tx) = &opts.ready {
+        let _ = tx.send(());
     }
     let trim = stepper.trim_input();
     let stats = {

@@ -9,6 +9,7 @@ pub mod cli;
 pub mod event;
 pub mod executive;
 pub mod histogram;
+pub mod order;
 pub mod rtsetup;
 pub mod slot;
 pub mod test_support;

@@ -63,6 +63,8 @@ def main() -> int:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind((a.bind, a.port))
     s.settimeout(a.timeout)
+    # One line on stderr once bound: the test waits for it instead of sleeping.
+    print(f"fgnetfdm_decode: listening {a.bind}:{a.port}", file=sys.stderr, flush=True)
     got = []
     try:
         while a.count == 0 or len(got) < a.count:

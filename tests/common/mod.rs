@@ -88,3 +88,58 @@ where
     });
     (handle, sends)
 }
+
+/// The stderr of a spawned `xflex run`, read on a thread that reports the ready line
+/// (`xflex::rt::cli::READY_LINE_PREFIX`) and keeps every line for the test's failure message.
+#[allow(dead_code)]
+pub struct StderrWatch {
+    handle: std::thread::JoinHandle<String>,
+}
+
+#[allow(dead_code)]
+impl StderrWatch {
+    /// Waits for the process to end its stderr (call after the child exited) and returns it.
+    pub fn text(self) -> String {
+        self.handle.join().unwrap_or_default()
+    }
+}
+
+/// Takes `child`'s piped stderr and blocks until the run prints its ready line (sockets bound,
+/// frame loop starting), at most `timeout`: a deterministic wait instead of a fixed sleep through
+/// the vehicle build. The timeout is only a hang guard (a loaded 2-core CI box can take several
+/// seconds to build the flexible vehicle in the dev profile), so it is generous. Panics with the
+/// stderr seen so far when the line never comes or the process ends first.
+#[allow(dead_code)]
+pub fn wait_ready(child: &mut std::process::Child, timeout: std::time::Duration) -> StderrWatch {
+    use std::io::BufRead;
+    let stderr = child
+        .stderr
+        .take()
+        .expect("spawn with .stderr(Stdio::piped())");
+    let (tx, rx) = std::sync::mpsc::channel::<Option<String>>();
+    let handle = std::thread::spawn(move || {
+        let mut all = String::new();
+        let mut told = false;
+        for line in std::io::BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            all.push_str(&line);
+            all.push('\n');
+            if !told && line.starts_with(xflex::rt::cli::READY_LINE_PREFIX) {
+                told = true;
+                let _ = tx.send(None);
+            }
+        }
+        if !told {
+            let _ = tx.send(Some(all.clone()));
+        }
+        all
+    });
+    match rx.recv_timeout(timeout) {
+        Ok(None) => StderrWatch { handle },
+        Ok(Some(text)) => panic!("xflex ended its stderr without a ready line:\n{text}"),
+        Err(_) => panic!(
+            "no `{}` line within {timeout:?}",
+            xflex::rt::cli::READY_LINE_PREFIX
+        ),
+    }
+}
