@@ -174,6 +174,9 @@ pub enum ElasticModes {
     Lowest(usize),
     /// Basis modes whose bit is set (bit i = mode i in basis order, at most 64 modes).
     Mask(u64),
+    /// The lowest `[modes] recommended_piloted` modes of the structure file (the order chosen by
+    /// [`crate::rt::order::recommend_order`]); resolved by [`AeroelasticPieces::new`].
+    Recommended,
 }
 
 impl ElasticModes {
@@ -202,6 +205,11 @@ impl ElasticModes {
                     ));
                 }
                 (0..n.min(64)).filter(|i| m & (1u64 << i) != 0).collect()
+            }
+            ElasticModes::Recommended => {
+                return Err("elastic modes: `recommended` needs the structure file's \
+                     [modes] recommended_piloted (resolve with AeroelasticPieces::new)"
+                    .into())
             }
         };
         if out.is_empty() {
@@ -274,6 +282,18 @@ impl AeroelasticPieces {
         modes: ElasticModes,
     ) -> Result<Self, NdofError> {
         let freqs: Vec<f64> = ae.modes.iter().map(|m| m.freq_hz).collect();
+        let modes = match modes {
+            ElasticModes::Recommended => {
+                ElasticModes::Lowest(ae.params.modes.recommended_piloted.ok_or_else(|| {
+                    NdofError::Config(crate::config::ConfigError::new(
+                        "modes.recommended_piloted",
+                        "`--elastic-modes recommended` needs [modes] recommended_piloted in the \
+                         structure file",
+                    ))
+                })?)
+            }
+            m => m,
+        };
         let keep = modes
             .select(&freqs)
             .map_err(|e| NdofError::Config(crate::config::ConfigError::new("elastic_modes", e)))?;

@@ -131,6 +131,10 @@ pub struct ModeParams {
     pub n_elastic: usize,
     /// Fuel fraction of the fixed modal basis.
     pub reference_fuel_fraction: f64,
+    /// Lowest modes the piloted Sim flies with `--elastic-modes recommended` (chosen by
+    /// `xflex::rt::order::recommend_order`; absent: that option is an error).
+    #[serde(default)]
+    pub recommended_piloted: Option<usize>,
 }
 
 /// `[damping]` table: default modal damping ratio and per-mode overrides.

@@ -98,7 +98,8 @@ pub struct RunOptions {
 /// for it instead of sleeping through the vehicle build.
 pub const READY_LINE_PREFIX: &str = "xflex: ready";
 
-/// Parses `--elastic-modes`: `all` (every basis mode), `rigid` or `0` (the rigid 6-DoF), a count
+/// Parses `--elastic-modes`: `all` (every basis mode), `recommended` (the structure file's
+/// `[modes] recommended_piloted` lowest modes, see [`crate::rt::order`]), `rigid` or `0` (the rigid 6-DoF), a count
 /// `N` (the lowest N modes by frequency), or a comma list of 1-based basis mode numbers
 /// (`1,2,5`). `Some(None)` means rigid.
 pub fn parse_elastic_modes(s: &str) -> anyhow::Result<Option<crate::sim::ElasticModes>> {
@@ -106,6 +107,7 @@ pub fn parse_elastic_modes(s: &str) -> anyhow::Result<Option<crate::sim::Elastic
     let t = s.trim();
     match t {
         "all" => return Ok(Some(ElasticModes::All)),
+        "recommended" => return Ok(Some(ElasticModes::Recommended)),
         "rigid" | "0" => return Ok(None),
         _ => {}
     }
@@ -118,7 +120,7 @@ pub fn parse_elastic_modes(s: &str) -> anyhow::Result<Option<crate::sim::Elastic
     for part in t.split(',') {
         let k: usize = part.trim().parse().map_err(|_| {
             anyhow::anyhow!(
-                "--elastic-modes must be `all`, `rigid`, a count N or a list like 1,2,5; got `{s}`"
+                "--elastic-modes must be `all`, `recommended`, `rigid`, a count N or a list like 1,2,5; got `{s}`"
             )
         })?;
         if k == 0 || k > 64 {
@@ -190,6 +192,12 @@ pub struct RunSummary {
     pub lateness_us: Percentiles,
     /// Mean compute time over the frame step (the stepping thread's busy share).
     pub compute_share: f64,
+    /// The same as a percentage of one core (`100 compute_share`): the model's cost at this
+    /// rate, whatever the pace.
+    pub core_percent: f64,
+    /// Simulated time over wall time (`frames dt / elapsed_s`): ~1 at real-time pace, the
+    /// throughput as a multiple of real time at `--pace fast`.
+    pub realtime_multiple: f64,
     /// Records the logger queue dropped because it was full.
     pub logger_dropped: u64,
     /// Logger report, when logging.
@@ -483,6 +491,12 @@ pub fn run_command(
         compute_us: stats.compute.summary_us(),
         lateness_us: stats.lateness.summary_us(),
         compute_share: stats.compute.mean() / (dt_s * 1e9),
+        core_percent: 100.0 * stats.compute.mean() / (dt_s * 1e9),
+        realtime_multiple: if stats.elapsed_s > 0.0 {
+            stats.frames as f64 * dt_s / stats.elapsed_s
+        } else {
+            0.0
+        },
         logger_dropped: dropped.map(|d| d.load(Ordering::Relaxed)).unwrap_or(0),
         log: log_report,
         packets: counters.snapshot(),
@@ -509,6 +523,10 @@ mod tests {
     #[test]
     fn elastic_modes_option_parses() {
         assert_eq!(parse_elastic_modes("all").unwrap(), Some(ElasticModes::All));
+        assert_eq!(
+            parse_elastic_modes("recommended").unwrap(),
+            Some(ElasticModes::Recommended)
+        );
         assert_eq!(parse_elastic_modes("rigid").unwrap(), None);
         assert_eq!(parse_elastic_modes("0").unwrap(), None);
         assert_eq!(

@@ -238,3 +238,65 @@ pub fn order_command(json: bool) -> anyhow::Result<String> {
     };
     Ok(s)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `--elastic-modes recommended` flies the structure file's `recommended_piloted` lowest
+    /// modes, and that order meets the criterion where it binds hardest on the scan (flutter
+    /// frequency at full fuel: 10 modes give 1.193 Hz against the full basis's 1.171 Hz, 1.85 %;
+    /// the file's 11 are within 0.14 %): its flutter speed and frequency at full fuel are within
+    /// the criterion's 1 % of the full basis.
+    /// The whole scan (3 fuels, every order) is `recommended_order_is_the_file_s` below.
+    #[test]
+    fn recommended_modes_resolve_and_keep_flutter_within_one_percent() {
+        let (v, ae) = crate::analysis::model_cli::load_default().unwrap();
+        let n = ae
+            .params
+            .modes
+            .recommended_piloted
+            .expect("set in structure.toml");
+        let p = AeroelasticPieces::new(&v, &ae, ElasticModes::Recommended).unwrap();
+        assert_eq!(p.ne, n);
+        let lowest = AeroelasticPieces::new(&v, &ae, ElasticModes::Lowest(n)).unwrap();
+        assert_eq!(p.modes, lowest.modes);
+        let c = OrderCriterion {
+            // A narrower grid around the full-fuel BFF (~138.5 KEAS) keeps the dev-profile test
+            // fast; both models are searched on the same grid.
+            keas_grid: (0..=6).map(|i| 125.0 + 5.0 * i as f64).collect(),
+            ..OrderCriterion::default()
+        };
+        let full = AeroelasticPieces::new(&v, &ae, ElasticModes::All).unwrap();
+        let a = flutter_point(&v, &full, 1.0, &c).unwrap();
+        let b = flutter_point(&v, &p, 1.0, &c).unwrap();
+        assert!(
+            a.keas.is_some(),
+            "the full basis flutters on the grid: {a:?}"
+        );
+        assert!(rel(b.keas, a.keas) <= c.flutter_tol_rel, "{a:?} vs {b:?}");
+        assert!(
+            rel(b.freq_hz, a.freq_hz) <= c.flutter_tol_rel,
+            "{a:?} vs {b:?}"
+        );
+    }
+
+    /// The full scan with the default criterion recommends exactly the structure file's order
+    /// (slow in the dev profile: ~36 flutter searches).
+    #[test]
+    #[ignore = "long: the full order scan; the fast check above covers the binding case"]
+    fn recommended_order_is_the_file_s() {
+        let (v, ae) = crate::analysis::model_cli::load_default().unwrap();
+        let r = recommend_order(&v, &ae, &OrderCriterion::default(), None).unwrap();
+        assert_eq!(r.recommended, ae.params.modes.recommended_piloted);
+    }
+
+    /// A missing `recommended_piloted` is an error naming the key.
+    #[test]
+    fn recommended_without_the_key_is_an_error() {
+        let (v, mut ae) = crate::analysis::model_cli::load_default().unwrap();
+        ae.params.modes.recommended_piloted = None;
+        let e = AeroelasticPieces::new(&v, &ae, ElasticModes::Recommended).unwrap_err();
+        assert!(e.to_string().contains("recommended_piloted"), "{e}");
+    }
+}
