@@ -251,6 +251,14 @@ impl BaselineLaw {
         Ok(())
     }
 
+    /// Tells the BFF law the fuel fraction (its gain and lead are scheduled in fuel); the
+    /// simulation calls this every frame with the fuel it is burning.
+    pub fn set_fuel_fraction(&mut self, fuel: f64) {
+        if let Some(b) = self.bff.as_mut() {
+            b.set_fuel_fraction(fuel);
+        }
+    }
+
     /// The fitted BFF law, if any.
     pub fn bff(&self) -> Option<&BffLaw> {
         self.bff.as_ref()

@@ -450,6 +450,7 @@ impl Sim {
                 trim_throttle,
             );
             law.attach_bff(&sim.sensor_names, &sim.actuator_names)?;
+            law.set_fuel_fraction(sim.fuel);
             law.reset(&sim.frame.sensor_measured[..sim.sensors.len()]);
             sim.fcs = Some(law);
         }
@@ -772,6 +773,8 @@ impl Sim {
         let mut throttles = input.throttle;
         let mut bff_flap_rad = 0.0;
         if let Some(law) = self.fcs.as_mut() {
+            // The BFF law's schedule follows the fuel burnt (retunes only past 1e-4 change).
+            law.set_fuel_fraction(self.fuel);
             let measured = &self.frame.sensor_measured[..self.sensors.len()];
             let out = law.frame(measured, efforts[0], efforts[1]);
             bff_flap_rad = out.bff_flap_rad;
