@@ -116,6 +116,14 @@ enum ModelCommand {
     /// part kept exactly), residualization of fast states, modal selection; reduced vs full
     /// flutter speed with --flutter.
     Reduce(xflex::analysis::reduce_cli::ModelReduceArgs),
+    /// The recommended elastic order for the piloted Sim: the fewest lowest modes whose NDoF
+    /// keeps flutter speed/frequency within 1 % at fuel 0/0.5/1 and surface-to-sensor responses
+    /// within 5 % to 30 Hz (stored as `[modes] recommended_piloted` in structure.toml).
+    Order {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -250,7 +258,7 @@ struct ConditionArgs {
     /// Turn sensor noise off.
     #[arg(long)]
     no_noise: bool,
-    /// Elastic modes to fly: `all`, `rigid`, a count N (lowest N by frequency) or 1-based mode
+    /// Elastic modes to fly: `all`, `recommended`, `rigid`, a count N (lowest N by frequency) or 1-based mode
     /// numbers `1,2,5` (default: the vehicle file's `[structure] elastic`).
     #[arg(long)]
     elastic_modes: Option<String>,
@@ -476,6 +484,9 @@ fn run() -> Result<ExitCode> {
                 ModelCommand::Reduce(a) => {
                     check_fuel(a.fuel)?;
                     print!("{}", xflex::analysis::reduce_cli::model_reduce_command(&a)?);
+                }
+                ModelCommand::Order { json } => {
+                    println!("{}", xflex::rt::order::order_command(json)?);
                 }
             }
             Ok(ExitCode::SUCCESS)
