@@ -197,6 +197,86 @@ struct Current {
     effects: Vec<Effect>,
     modal: ModalModel,
     run: SimRun,
+    /// Linear response of the current model (mode effects applied, before the sensor effects)
+    /// to each effective command column alone (`None`: the column is zero). An input effect
+    /// that is a linear time-invariant filter `F` of the column from rest (delay, actuator
+    /// bandwidth, gain) changes the outputs by `F(Y_j) - Y_j` (LTI systems commute), so its
+    /// candidates need no re-simulation.
+    per_input: Vec<Option<DMatrix<f64>>>,
+}
+
+impl Current {
+    /// The current model and its run, with the per-input responses.
+    fn new(
+        effects: Vec<Effect>,
+        modal: ModalModel,
+        run: SimRun,
+        threads: usize,
+    ) -> anyhow::Result<Self> {
+        let cols: Vec<usize> = (0..run.u_eff.ncols()).collect();
+        let per_input = par_map(&cols, threads, |&j| {
+            let col: Vec<f64> = run.u_eff.column(j).iter().copied().collect();
+            if col.iter().all(|v| *v == 0.0) {
+                None
+            } else {
+                Some(modal.simulate_input(j, &col))
+            }
+        });
+        Ok(Self {
+            effects,
+            modal,
+            run,
+            per_input,
+        })
+    }
+
+    /// Whether the input effects already on column `j` are all linear time-invariant (no rate
+    /// limit or freeplay), so a delay added before them commutes with them.
+    fn input_chain_is_lti(&self, j: usize) -> bool {
+        !self.effects.iter().any(|e| {
+            matches!(e.kind, EffectKind::RateLimit | EffectKind::Freeplay)
+                && self.modal.input_target(e).ok() == Some(j)
+        })
+    }
+}
+
+/// The output change of an input effect that is an LTI filter of the effective command from
+/// rest (delay, actuator bandwidth, control effectiveness), as the filter applied to the
+/// per-input responses: exact for the discrete simulator (it is LTI from rest and the filters are
+/// discrete LTI filters of the sampled column), before the current sensor effects. `None` when
+/// the shortcut does not apply (a column that does not start at rest, a nonlinear effect already
+/// on the column before the delay, a missing actuator description): the caller re-simulates.
+fn lti_input_delta(ctx: &Ctx, cur: &Current, e: &Effect) -> Option<DMatrix<f64>> {
+    let m = &cur.modal;
+    let cols: Vec<usize> = if e.kind == EffectKind::TransportDelay && e.target == "all" {
+        (0..m.input_names.len()).collect()
+    } else {
+        vec![m.input_target(e).ok()?]
+    };
+    let mut out = DMatrix::<f64>::zeros(ctx.u.nrows(), m.output_names.len());
+    for j in cols {
+        let Some(yj) = cur.per_input[j].as_ref() else {
+            continue;
+        };
+        if ctx.u[(0, j)] != 0.0 || cur.run.u_eff[(0, j)] != 0.0 {
+            return None;
+        }
+        if e.kind == EffectKind::TransportDelay && !cur.input_chain_is_lti(j) {
+            return None;
+        }
+        let n = yj.nrows();
+        for i in 0..yj.ncols() {
+            let col = &yj.as_slice()[i * n..(i + 1) * n];
+            if col.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let filtered = m.input_transform(e, j, col).ok()?;
+            for (k, v) in filtered.into_iter().enumerate() {
+                out[(k, i)] += v - col[k];
+            }
+        }
+    }
+    Some(out)
 }
 
 fn nan_to_zero(x: f64) -> f64 {
@@ -278,12 +358,10 @@ impl Ctx<'_> {
                 let e: Vec<f64> = rr.iter().zip(&dd).map(|(a, b)| a - b).collect();
                 num += rr.iter().zip(&dd).map(|(a, b)| a * b).sum::<f64>() / s2;
                 let mean_e = e.iter().sum::<f64>() / len as f64;
+                let ec: Vec<f64> = e.iter().map(|v| v - mean_e).collect();
                 for tau in 0..=l.min(len - 1) {
-                    let rn: f64 = (0..len - tau)
-                        .map(|k| (e[k] - mean_e) * (e[k + tau] - mean_e))
-                        .sum::<f64>()
-                        / len as f64;
-                    let rd: f64 = (0..len - tau).map(|k| dd[k] * dd[k + tau]).sum();
+                    let rn = lag_product(&ec, tau) / len as f64;
+                    let rd = lag_product(&dd, tau);
                     let taper = 1.0 - tau as f64 / (l as f64 + 1.0);
                     let mult = if tau == 0 { 1.0 } else { 2.0 };
                     var += mult * taper * rn * rd / (s2 * s2);
@@ -293,6 +371,27 @@ impl Ctx<'_> {
         let z = if var > 0.0 { num / var.sqrt() } else { 0.0 };
         (z, normal_sf(z))
     }
+}
+
+/// `sum_k x[k] x[k + tau]` (four partial sums so the loop vectorizes).
+fn lag_product(x: &[f64], tau: usize) -> f64 {
+    let n = x.len().saturating_sub(tau);
+    let (a, b) = (&x[..n], &x[tau..tau + n]);
+    let mut acc = [0.0; 4];
+    let mut ca = a.chunks_exact(4);
+    let mut cb = b.chunks_exact(4);
+    for (p, q) in (&mut ca).zip(&mut cb) {
+        for i in 0..4 {
+            acc[i] += p[i] * q[i];
+        }
+    }
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(p, q)| p * q)
+        .sum();
+    acc[0] + acc[1] + acc[2] + acc[3] + tail
 }
 
 /// Maps `f` over `items` on up to `threads` scoped threads, keeping the order.
@@ -418,6 +517,11 @@ fn delta(ctx: &Ctx, cur: &Current, e: &Effect) -> DMatrix<f64> {
         | EffectKind::Freeplay
         | EffectKind::ControlEffectiveness
         | EffectKind::ActuatorBandwidth => {
+            if e.kind != EffectKind::RateLimit && e.kind != EffectKind::Freeplay {
+                if let Some(d) = lti_input_delta(ctx, cur, e) {
+                    return sensor_lin(d);
+                }
+            }
             let mut all = cur.effects.clone();
             all.push(e.clone());
             let Ok(u2) = ctx.modal.apply_input_effects(&all, &ctx.u) else {
@@ -957,11 +1061,7 @@ pub fn diagnose_modal(
     let mut notes = Vec::new();
     let base_run = modal.simulate(&[], &ctx.u)?;
     let r_base = ctx.residual(&base_run.y);
-    let mut cur = Current {
-        effects: Vec::new(),
-        modal: modal.clone(),
-        run: base_run.clone(),
-    };
+    let mut cur = Current::new(Vec::new(), modal.clone(), base_run.clone(), opts.threads)?;
     let mut steps = Vec::new();
     let n_ho = ctx.count(&ctx.ho) as f64;
     for step in 0..opts.max_effects {
@@ -1067,9 +1167,11 @@ pub fn diagnose_modal(
             best.z,
             best.p_value
         ));
-        cur.effects.push(e);
-        cur.modal = modal.with_mode_effects(&cur.effects)?;
-        cur.run = modal.simulate(&cur.effects, &ctx.u)?;
+        let mut effects = std::mem::take(&mut cur.effects);
+        effects.push(e);
+        let cur_modal = modal.with_mode_effects(&effects)?;
+        let cur_run = modal.simulate(&effects, &ctx.u)?;
+        cur = Current::new(effects, cur_modal, cur_run, opts.threads)?;
     }
     // Gaps before and after on held-out segments.
     let r_after = ctx.residual(&cur.run.y);
@@ -1095,7 +1197,7 @@ pub fn diagnose_modal(
             }
             let mut s = 1.0;
             for tau in 1..=ctx.max_lag.min(len - 1) {
-                let c: f64 = (0..len - tau).map(|k| e[k] * e[k + tau]).sum::<f64>() / len as f64;
+                let c = lag_product(&e, tau) / len as f64;
                 s += 2.0 * (c / c0).powi(2);
             }
             acc += s * len as f64;

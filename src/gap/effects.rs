@@ -205,6 +205,65 @@ impl Effect {
     pub fn main_param(&self) -> f64 {
         self.params.first().copied().unwrap_or(f64::NAN)
     }
+
+    /// The parameters by name, units in the names (the JSON verdict's `params`): one named
+    /// value per kind (see [`EffectKind::param_name`]); the unmodelled mode gives
+    /// `{freq_hz, damping, gain: {output: g}, quadrature_gain: {output: h}}` with only the
+    /// outputs whose gain is nonzero (`output_names` in model order; the gains are in the
+    /// output's SI unit per rad of command). A parameter list of the wrong length is given raw
+    /// under `values`.
+    pub fn named_params(&self, output_names: &[String]) -> serde_json::Value {
+        use serde_json::{json, Map, Value};
+        if self.kind == EffectKind::UnmodelledMode {
+            let p = output_names.len();
+            if self.params.len() != 2 + 2 * p {
+                return json!({ "values": self.params });
+            }
+            let gains = |off: usize| -> Value {
+                let mut m = Map::new();
+                for (i, name) in output_names.iter().enumerate() {
+                    let v = self.params[off + i];
+                    if v != 0.0 {
+                        m.insert(name.clone(), json!(v));
+                    }
+                }
+                Value::Object(m)
+            };
+            return json!({
+                "freq_hz": self.params[0],
+                "damping": self.params[1],
+                "gain": gains(2),
+                "quadrature_gain": gains(2 + p),
+            });
+        }
+        if self.params.len() != 1 {
+            return json!({ "values": self.params });
+        }
+        let mut m = Map::new();
+        m.insert(self.kind.param_name().to_string(), json!(self.params[0]));
+        Value::Object(m)
+    }
+}
+
+impl EffectKind {
+    /// Name (with unit) of the single parameter of every kind but `unmodelled_mode` (whose
+    /// parameters are named by [`Effect::named_params`]).
+    pub fn param_name(self) -> &'static str {
+        match self {
+            Self::TransportDelay => "delay_s",
+            Self::RateLimit => "rate_limit_radps",
+            Self::Freeplay => "gap_rad",
+            Self::ControlEffectiveness => "gain",
+            Self::ActuatorBandwidth => "pole_factor",
+            Self::ModeFrequency => "frequency_shift_fraction",
+            Self::ModeDamping => "damping_factor",
+            Self::UnmodelledMode => "freq_hz",
+            Self::SensorScale => "scale",
+            Self::SensorBias => "bias_si",
+            Self::SensorBandwidth => "cutoff_hz",
+            Self::CubicStiffness => "kappa_per_eta2",
+        }
+    }
 }
 
 /// Why an effect cannot be applied.
@@ -827,24 +886,30 @@ impl ModalModel {
             }
         }
         let nrow = self.n_rows;
-        let mut cr = vec![0.0; nrow * nr];
-        let mut ci = vec![0.0; nrow * nr];
+        let ne = self.elastic.len();
+        // Readout of the row signals and the elastic coordinates from the stacked state
+        // `[Re z | Im z]`: `Re(c z) = c_re z_re - c_im z_im`, as block matrix products.
+        let mut cm = DMatrix::<f64>::zeros(2 * nr, nrow);
         for r in 0..nrow {
             for (ri, &k) in roots.iter().enumerate() {
                 let c = self.coef[r * nk + k];
-                cr[r * nr + ri] = c.re;
-                ci[r * nr + ri] = c.im;
+                cm[(ri, r)] = c.re;
+                cm[(nr + ri, r)] = -c.im;
             }
         }
-        let ne = self.elastic.len();
-        let eta_rows: Vec<usize> = if want_eta {
-            (0..ne).collect()
-        } else {
-            cubic.iter().map(|c| c.0).collect()
-        };
-        let mut er = vec![0.0; eta_rows.len() * nr];
-        let mut ei = vec![0.0; eta_rows.len() * nr];
-        for (q, &e) in eta_rows.iter().enumerate() {
+        let mut em = DMatrix::<f64>::zeros(2 * nr, if want_eta { ne } else { 0 });
+        if want_eta {
+            for e in 0..ne {
+                for (ri, &k) in roots.iter().enumerate() {
+                    em[(ri, e)] = self.eta_coef[e][k].re;
+                    em[(nr + ri, e)] = -self.eta_coef[e][k].im;
+                }
+            }
+        }
+        // Per-step eta readout of the cubic modes (the cubic force needs it inside the loop).
+        let mut er = vec![0.0; cubic.len() * nr];
+        let mut ei = vec![0.0; cubic.len() * nr];
+        for (q, &(e, _)) in cubic.iter().enumerate() {
             for (ri, &k) in roots.iter().enumerate() {
                 er[q * nr + ri] = self.eta_coef[e][k].re;
                 ei[q * nr + ri] = self.eta_coef[e][k].im;
@@ -864,19 +929,11 @@ impl ModalModel {
             .iter()
             .map(|&(e, kap)| kap * self.elastic[e].omega_radps.powi(2))
             .collect();
-        let cubic_pos: Vec<usize> = cubic
-            .iter()
-            .map(|&(e, _)| eta_rows.iter().position(|&x| x == e).unwrap_or(0))
-            .collect();
-        let use_dres = with_dres && u.is_some();
-        // Rows that can be nonzero (the sensor `.y` rows and sensor-read outputs are not).
-        let live: Vec<usize> = (0..nrow)
-            .filter(|&r| {
-                cr[r * nr..(r + 1) * nr].iter().any(|v| *v != 0.0)
-                    || ci[r * nr..(r + 1) * nr].iter().any(|v| *v != 0.0)
-                    || (use_dres && active.iter().any(|&j| self.dres[(r, j)] != 0.0))
-            })
-            .collect();
+        let use_dres = with_dres && u.is_some() && na > 0;
+        let dres_a = DMatrix::<f64>::from_fn(na, nrow, |ai, r| self.dres[(r, active[ai])]);
+        const BLOCK: usize = 512;
+        let mut zb = DMatrix::<f64>::zeros(BLOCK.min(n.max(1)), 2 * nr);
+        let mut ub = DMatrix::<f64>::zeros(BLOCK.min(n.max(1)), na);
         let mut zr = vec![0.0; nr];
         let mut zi = vec![0.0; nr];
         let mut out = DMatrix::<f64>::zeros(n, nrow);
@@ -886,59 +943,59 @@ impl ModalModel {
             None
         };
         let mut uk = vec![0.0; na];
-        let mut etak = vec![0.0; eta_rows.len()];
         let mut wk = vec![0.0; cubic.len()];
-        for step in 0..n {
-            if let Some(u) = u {
-                for (ai, &j) in active.iter().enumerate() {
-                    uk[ai] = u[(step, j)];
-                }
-            }
-            for &r in &live {
-                let (a, b) = (&cr[r * nr..(r + 1) * nr], &ci[r * nr..(r + 1) * nr]);
-                let mut acc = 0.0;
-                for q in 0..nr {
-                    acc += a[q] * zr[q] - b[q] * zi[q];
-                }
-                if use_dres {
+        let mut s0 = 0;
+        while s0 < n {
+            let bl = BLOCK.min(n - s0);
+            for t in 0..bl {
+                let step = s0 + t;
+                if let Some(u) = u {
                     for (ai, &j) in active.iter().enumerate() {
-                        acc += self.dres[(r, j)] * uk[ai];
+                        uk[ai] = u[(step, j)];
+                        ub[(t, ai)] = uk[ai];
                     }
                 }
-                out[(step, r)] = acc;
-            }
-            for (q, &e) in eta_rows.iter().enumerate() {
-                let (a, b) = (&er[q * nr..(q + 1) * nr], &ei[q * nr..(q + 1) * nr]);
-                let mut acc = 0.0;
                 for x in 0..nr {
-                    acc += a[x] * zr[x] - b[x] * zi[x];
+                    zb[(t, x)] = zr[x];
+                    zb[(t, nr + x)] = zi[x];
                 }
-                etak[q] = acc;
-                if let Some(eo) = eta_out.as_mut() {
-                    eo[(step, e)] = acc;
+                for (q, &(e, _)) in cubic.iter().enumerate() {
+                    let (a, b) = (&er[q * nr..(q + 1) * nr], &ei[q * nr..(q + 1) * nr]);
+                    let mut acc = 0.0;
+                    for x in 0..nr {
+                        acc += a[x] * zr[x] - b[x] * zi[x];
+                    }
+                    let base = eta_base.map_or(0.0, |b| b[(step, e)]);
+                    let eta = base + acc;
+                    wk[q] = -cubic_w2[q] * eta * eta * eta;
+                }
+                for x in 0..nr {
+                    let (a, b) = (phr[x], phi_[x]);
+                    let (r0, i0) = (zr[x], zi[x]);
+                    let mut nr_ = a * r0 - b * i0;
+                    let mut ni_ = a * i0 + b * r0;
+                    for ai in 0..na {
+                        nr_ += gr[x * na + ai] * uk[ai];
+                        ni_ += gi[x * na + ai] * uk[ai];
+                    }
+                    for q in 0..cubic.len() {
+                        nr_ += cjr[q * nr + x] * wk[q];
+                        ni_ += cji[q * nr + x] * wk[q];
+                    }
+                    zr[x] = nr_;
+                    zi[x] = ni_;
                 }
             }
-            for (q, &(e, _)) in cubic.iter().enumerate() {
-                let base = eta_base.map_or(0.0, |b| b[(step, e)]);
-                let eta = base + etak[cubic_pos[q]];
-                wk[q] = -cubic_w2[q] * eta * eta * eta;
+            let zv = zb.rows(0, bl);
+            let mut ov = out.rows_mut(s0, bl);
+            ov.gemm(1.0, &zv, &cm, 0.0);
+            if use_dres {
+                ov.gemm(1.0, &ub.rows(0, bl), &dres_a, 1.0);
             }
-            for x in 0..nr {
-                let (a, b) = (phr[x], phi_[x]);
-                let (r0, i0) = (zr[x], zi[x]);
-                let mut nr_ = a * r0 - b * i0;
-                let mut ni_ = a * i0 + b * r0;
-                for ai in 0..na {
-                    nr_ += gr[x * na + ai] * uk[ai];
-                    ni_ += gi[x * na + ai] * uk[ai];
-                }
-                for q in 0..cubic.len() {
-                    nr_ += cjr[q * nr + x] * wk[q];
-                    ni_ += cji[q * nr + x] * wk[q];
-                }
-                zr[x] = nr_;
-                zi[x] = ni_;
+            if let Some(eo) = eta_out.as_mut() {
+                eo.rows_mut(s0, bl).gemm(1.0, &zv, &em, 0.0);
             }
+            s0 += bl;
         }
         (out, eta_out)
     }
@@ -1340,11 +1397,20 @@ fn bandwidth_ratio_filter(u: &[f64], c: [f64; 3], k: f64, dt: f64) -> Vec<f64> {
     let (phi, gam) = zoh_dyn(&a, &b, dt);
     // Start in steady state for u[0]: x = [u0/a0, 0, 0].
     let u0 = u.first().copied().unwrap_or(0.0);
-    let mut x = DVector::from_column_slice(&[u0 / a0, 0.0, 0.0]);
+    let mut x = [u0 / a0, 0.0, 0.0];
+    let ph = [
+        [phi[(0, 0)], phi[(0, 1)], phi[(0, 2)]],
+        [phi[(1, 0)], phi[(1, 1)], phi[(1, 2)]],
+        [phi[(2, 0)], phi[(2, 1)], phi[(2, 2)]],
+    ];
+    let gm = [gam[(0, 0)], gam[(1, 0)], gam[(2, 0)]];
     u.iter()
         .map(|&uk| {
             let y = cc[0] * x[0] + cc[1] * x[1] + cc[2] * x[2] + g * uk;
-            x = &phi * &x + gam.column(0) * uk;
+            let xn: [f64; 3] = std::array::from_fn(|i| {
+                ph[i][0] * x[0] + ph[i][1] * x[1] + ph[i][2] * x[2] + gm[i] * uk
+            });
+            x = xn;
             y
         })
         .collect()
