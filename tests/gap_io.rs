@@ -540,3 +540,91 @@ fn localization_finds_an_injected_band_limited_gap() {
     assert!(loc.channels[nz].nrmse < 1e-12);
     assert!(loc.channels[q].nrmse > 0.1);
 }
+
+/// The diagnosis' shortcut for input effects that are LTI filters of a command column (delay,
+/// actuator bandwidth, gain): the simulator's response to the filtered column equals the filter
+/// applied to its response to the column, because the simulator is a discrete LTI system from
+/// rest and the filters are discrete LTI filters of the sampled column. Exact up to rounding
+/// (relative 1e-9: double precision accumulated over ~10^4 steps of ~100 roots).
+#[test]
+fn input_filters_commute_with_the_fast_simulator() {
+    use xflex::gap::effects::{Effect, EffectKind, ModalModel};
+    let base = model();
+    let dt = 0.01;
+    let m = ModalModel::new(base, dt).unwrap();
+    let j = m.input_names.iter().position(|n| n == "WF4L").unwrap();
+    let n = 3000;
+    // A multisine-like command starting at rest.
+    let u: Vec<f64> = (0..n)
+        .map(|k| {
+            let t = k as f64 * dt;
+            0.02 * ((2.0 * t).sin() + 0.5 * (11.0 * t).sin() + 0.3 * (37.0 * t).sin())
+        })
+        .collect();
+    let y = m.simulate_input(j, &u);
+    for e in [
+        Effect::new(EffectKind::TransportDelay, "WF4L", vec![0.037]),
+        Effect::new(EffectKind::ActuatorBandwidth, "WF4L", vec![0.6]),
+        Effect::new(EffectKind::ControlEffectiveness, "WF4L", vec![0.8]),
+    ] {
+        let uf = m.input_transform(&e, j, &u).unwrap();
+        let direct = m.simulate_input(j, &uf);
+        let mut err = 0.0_f64;
+        let mut scale = 0.0_f64;
+        for i in 0..y.ncols() {
+            let col: Vec<f64> = y.column(i).iter().copied().collect();
+            let commuted = m.input_transform(&e, j, &col).unwrap();
+            for k in 0..n {
+                err = err.max((commuted[k] - direct[(k, i)]).abs());
+                scale = scale.max(direct[(k, i)].abs());
+            }
+        }
+        assert!(
+            err <= 1e-9 * scale,
+            "{}: max error {err:.3e} of {scale:.3e}",
+            e.kind.name()
+        );
+    }
+}
+
+/// config/gap/example_flight.{csv,toml} is `xflex gap example`'s output: the default programme
+/// flown again on the current default (flexible) vehicle gives the same samples, to the CSV's
+/// 8 significant digits (relative 1e-7 of each column's largest value, plus 1e-12 absolute for
+/// all-zero columns), and the same condition and segments.
+#[test]
+fn example_flight_is_reproducible_from_the_flexible_sim() {
+    use xflex::gap::replay::{fly_example, ExampleProgram};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config/gap/example_flight.csv");
+    let file = load_csv(&path, &chans(), &LoadOptions::default()).unwrap();
+    let flown = fly_example(vehicle(), &ExampleProgram::default()).unwrap();
+    assert_eq!(file.n_samples(), flown.n_samples());
+    assert_eq!(file.condition, flown.condition);
+    assert_eq!(file.segments, flown.segments);
+    let check = |names: &[String], a: &DMatrix<f64>, fnames: &[String], b: &DMatrix<f64>| {
+        for (j, name) in names.iter().enumerate() {
+            let fj = fnames.iter().position(|n| n == name).unwrap();
+            let scale = b.column(fj).iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            for k in 0..a.nrows() {
+                let d = (a[(k, j)] - b[(k, fj)]).abs();
+                assert!(
+                    d <= 1e-7 * scale + 1e-12,
+                    "{name} row {k}: file {} vs flown {}",
+                    a[(k, j)],
+                    b[(k, fj)]
+                );
+            }
+        }
+    };
+    check(
+        &file.input_names,
+        &file.inputs,
+        &flown.input_names,
+        &flown.inputs,
+    );
+    check(
+        &file.output_names,
+        &file.outputs,
+        &flown.output_names,
+        &flown.outputs,
+    );
+}

@@ -76,6 +76,19 @@ pub enum GapSubcommand {
     Bench(BenchArgs),
     /// Convert a flight (e.g. an xflex MCAP log) to the CSV + sidecar format.
     Convert(ConvertArgs),
+    /// Fly the example flight (doublets on the flexible Sim) and write it as CSV + sidecar.
+    Example(ExampleArgs),
+}
+
+/// `xflex gap example` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExampleArgs {
+    /// Output CSV (the sidecar goes next to it).
+    #[arg(short, long, default_value = "config/gap/example_flight.csv")]
+    pub output: PathBuf,
+    /// Sensor-noise seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// `xflex gap bench` arguments.
@@ -157,13 +170,21 @@ pub fn run_diagnosis(
         .map(|e| super::report::VerdictItem {
             effect: e.kind.name().to_string(),
             target: e.target.clone(),
-            params: serde_json::json!(e.params),
+            params: e.named_params(&base.output_names),
         })
         .collect();
     let ranking = d
         .ranking
         .iter()
-        .map(|c| serde_json::to_value(c).unwrap_or(serde_json::Value::Null))
+        .map(|c| {
+            let mut v = serde_json::to_value(c).unwrap_or(serde_json::Value::Null);
+            let named = crate::gap::effects::Effect::new(c.effect, &c.target, c.params.clone())
+                .named_params(&base.output_names);
+            if let Some(o) = v.as_object_mut() {
+                o.insert("params".into(), named);
+            }
+            v
+        })
         .collect();
     let mut notes = d.notes.clone();
     notes.push(format!(
@@ -409,6 +430,7 @@ pub fn gap_command(args: &GapArgs) -> anyhow::Result<i32> {
     match &args.command {
         Some(GapSubcommand::Bench(b)) => return bench_command(b),
         Some(GapSubcommand::Convert(c)) => return convert_command(c),
+        Some(GapSubcommand::Example(e)) => return example_command(e),
         None => {}
     }
     let (rep, results) = analyze(args)?;
@@ -498,6 +520,31 @@ pub fn convert_command(args: &ConvertArgs) -> anyhow::Result<i32> {
         super::data::sidecar_path(&args.output).display(),
         data.n_samples(),
         data.sample_rate_hz
+    );
+    Ok(0)
+}
+
+/// `xflex gap example`: flies [`crate::gap::replay::ExampleProgram::default`] on the default
+/// flexible vehicle ([`crate::gap::replay::fly_example`]) and writes it (the repository's
+/// config/gap/example_flight.{csv,toml} is this command's output with the defaults).
+pub fn example_command(args: &ExampleArgs) -> anyhow::Result<i32> {
+    use crate::gap::replay::{fly_example, ExampleProgram};
+    let v =
+        crate::config::vehicle::load_vehicle(&crate::analysis::model_cli::default_vehicle_path())?;
+    let prog = ExampleProgram {
+        seed: args.seed,
+        ..ExampleProgram::default()
+    };
+    let data = fly_example(&v, &prog)?;
+    write_csv(&data, &args.output).with_context(|| format!("writing {}", args.output.display()))?;
+    println!(
+        "wrote {} and {} ({} samples at {} Hz, {} s at {} KEAS)",
+        args.output.display(),
+        super::data::sidecar_path(&args.output).display(),
+        data.n_samples(),
+        data.sample_rate_hz,
+        prog.duration_s,
+        prog.condition.keas
     );
     Ok(0)
 }

@@ -441,3 +441,147 @@ pub fn replay_piloted(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Res
         notes,
     })
 }
+
+/// The stick programme of [`fly_example`]: `(start_s, axis, amplitude)` doublets (stick units,
+/// -1..1; axis 0 pitch, 1 roll), each `width_s` up then `width_s` down.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExampleProgram {
+    /// Flight condition (trim start).
+    pub condition: super::FlightCondition,
+    /// Sample rate of the written flight, Hz (the Sim runs an integer number of frames per
+    /// sample at its own rate).
+    pub sample_rate_hz: f64,
+    /// Duration, s.
+    pub duration_s: f64,
+    /// Doublets `(start_s, axis, amplitude)`.
+    pub doublets: Vec<(f64, usize, f64)>,
+    /// Half-period of each doublet, s.
+    pub width_s: f64,
+    /// End of the training segment, s (the rest is held out).
+    pub train_end_s: f64,
+    /// Sensor-noise seed.
+    pub seed: u64,
+}
+
+impl Default for ExampleProgram {
+    /// The repository's example flight (config/gap/example_flight.csv): 30 s at 100 Hz at
+    /// 86 KEAS / 5000 ft / 58 % fuel; small pitch and roll doublets (stick 0.07 and 0.05: ~1 deg
+    /// of body flap, ~0.5 deg of outboard flap) in the training half, large ones (0.25, 0.15) in
+    /// the held-out half.
+    fn default() -> Self {
+        Self {
+            condition: super::FlightCondition {
+                keas: 86.0,
+                altitude_m: 1524.0,
+                fuel: 0.58,
+            },
+            sample_rate_hz: 100.0,
+            duration_s: 30.0,
+            doublets: vec![
+                (1.0, 0, 0.07),
+                (6.0, 1, 0.05),
+                (10.0, 0, -0.07),
+                (16.0, 0, 0.25),
+                (21.0, 1, 0.15),
+                (25.0, 0, -0.25),
+            ],
+            width_s: 0.5,
+            train_end_s: 15.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Flies `prog` on the default flexible [`Sim`] (sensor noise on, control law as configured,
+/// from the trim at the programme's condition) and records every sample's actuator commands
+/// (the command the Sim applies over the next sample interval) and measured sensors, absolute SI,
+/// named as the model's inputs and outputs: a flight in the `xflex gap` CSV layout with a
+/// training and a held-out segment.
+pub fn fly_example(vehicle: &VehicleConfig, prog: &ExampleProgram) -> anyhow::Result<FlightData> {
+    let c = prog.condition;
+    let substeps = ((vehicle.rate_hz / prog.sample_rate_hz).round() as usize).max(1);
+    let mut opts = SimOptions::from_config(vehicle);
+    opts.noise = true;
+    opts.seed = prog.seed;
+    opts.rate_hz = prog.sample_rate_hz * substeps as f64;
+    opts.start = StartCondition::Trim {
+        eas_mps: c.keas * MPS_PER_KT,
+        altitude_m: c.altitude_m,
+        fuel_fraction: c.fuel,
+    };
+    let mut sim = Sim::new(vehicle, &opts)?;
+    let nact = sim.actuator_names().len();
+    let nsen = sim.sensor_names().len();
+    let trim_cmd: Vec<f64> = sim.frame().actuator_command[..nact].to_vec();
+    let n = (prog.duration_s * prog.sample_rate_hz).round() as usize;
+    let mut inputs = DMatrix::zeros(n, nact);
+    let mut outputs = DMatrix::zeros(n, nsen);
+    let stick = |t: f64, axis: usize| -> f64 {
+        prog.doublets
+            .iter()
+            .filter(|d| d.1 == axis)
+            .map(|&(t0, _, a)| {
+                if t >= t0 && t < t0 + prog.width_s {
+                    a
+                } else if t >= t0 + prog.width_s && t < t0 + 2.0 * prog.width_s {
+                    -a
+                } else {
+                    0.0
+                }
+            })
+            .sum()
+    };
+    for k in 0..n {
+        for i in 0..nsen {
+            outputs[(k, i)] = sim.frame().sensor_measured[i];
+        }
+        let t = k as f64 / prog.sample_rate_hz;
+        let mut input = PilotInput {
+            pitch: stick(t, 0),
+            roll: stick(t, 1),
+            ..PilotInput::default()
+        };
+        for (i, &ch) in vehicle.throttle_channels.iter().enumerate().take(2) {
+            input.throttle[i] = trim_cmd[ch];
+        }
+        for s in 0..substeps {
+            sim.step(&input);
+            if s == 0 {
+                for j in 0..nact {
+                    inputs[(k, j)] = sim.frame().actuator_command[j];
+                }
+            }
+        }
+    }
+    let seg = |name: &str, a: f64, b: f64, role| super::Segment {
+        name: name.into(),
+        start_s: a,
+        end_s: b,
+        role,
+    };
+    Ok(FlightData {
+        name: "example_flight".into(),
+        sample_rate_hz: prog.sample_rate_hz,
+        t0_s: 0.0,
+        input_names: sim.actuator_names().to_vec(),
+        inputs,
+        output_names: sim.sensor_names().to_vec(),
+        outputs,
+        condition: c,
+        segments: vec![
+            seg(
+                "doublets_small",
+                0.0,
+                prog.train_end_s,
+                super::SegmentRole::Train,
+            ),
+            seg(
+                "doublets_large",
+                prog.train_end_s,
+                prog.duration_s,
+                super::SegmentRole::HeldOut,
+            ),
+        ],
+        load_notes: Vec::new(),
+    })
+}
