@@ -253,8 +253,10 @@ fn lti_input_delta(ctx: &Ctx, cur: &Current, e: &Effect) -> Option<DMatrix<f64>>
     } else {
         vec![m.input_target(e).ok()?]
     };
-    let mut out = DMatrix::<f64>::zeros(ctx.u.nrows(), m.output_names.len());
-    for j in cols {
+    // The responses of the target columns, summed (the filter is linear and, for the delay on
+    // every input, the same on each column).
+    let mut y_sum: Option<DMatrix<f64>> = None;
+    for &j in &cols {
         let Some(yj) = cur.per_input[j].as_ref() else {
             continue;
         };
@@ -264,16 +266,25 @@ fn lti_input_delta(ctx: &Ctx, cur: &Current, e: &Effect) -> Option<DMatrix<f64>>
         if e.kind == EffectKind::TransportDelay && !cur.input_chain_is_lti(j) {
             return None;
         }
-        let n = yj.nrows();
-        for i in 0..yj.ncols() {
-            let col = &yj.as_slice()[i * n..(i + 1) * n];
-            if col.iter().all(|v| *v == 0.0) {
-                continue;
-            }
-            let filtered = m.input_transform(e, j, col).ok()?;
-            for (k, v) in filtered.into_iter().enumerate() {
-                out[(k, i)] += v - col[k];
-            }
+        match y_sum.as_mut() {
+            Some(s) => *s += yj,
+            None => y_sum = Some(yj.clone()),
+        }
+    }
+    let n = ctx.u.nrows();
+    let mut out = DMatrix::<f64>::zeros(n, m.output_names.len());
+    let Some(ys) = y_sum else {
+        return Some(out);
+    };
+    // Only the channels in the cost are needed.
+    for &i in &ctx.ch {
+        let col = &ys.as_slice()[i * n..(i + 1) * n];
+        if col.iter().all(|v| *v == 0.0) {
+            continue;
+        }
+        let filtered = m.input_transform(e, cols[0], col).ok()?;
+        for (k, v) in filtered.into_iter().enumerate() {
+            out[(k, i)] = v - col[k];
         }
     }
     Some(out)

@@ -840,14 +840,16 @@ impl ModalModel {
             None => {
                 // Roots that neither the active inputs nor the cubic forces reach stay at rest
                 // (zero initial state): skip them (e.g. other channels' actuator roots).
+                let nonzero: Vec<usize> = match u {
+                    Some(u) => (0..self.n_in)
+                        .filter(|&j| u.column(j).iter().any(|v| *v != 0.0))
+                        .collect(),
+                    None => Vec::new(),
+                };
                 let reach = |k: usize| -> f64 {
                     let mut mx = 0.0_f64;
-                    if let Some(u) = u {
-                        for j in 0..self.n_in {
-                            if u.column(j).iter().any(|v| *v != 0.0) {
-                                mx = mx.max(self.binj[k * self.n_in + j].norm());
-                            }
-                        }
+                    for &j in &nonzero {
+                        mx = mx.max(self.binj[k * self.n_in + j].norm());
                     }
                     for &(e, _) in cubic {
                         mx = mx.max(self.etad_inj[e][k].norm());
@@ -1354,12 +1356,36 @@ fn actuator_coefficients(base: &StateSpace, name: &str) -> Option<[f64; 3]> {
 /// Delays `u` by `d` samples (integer part exact, fraction by linear interpolation); the history
 /// before sample 0 is `u[0]`.
 pub fn delay(u: &[f64], d: f64) -> Vec<f64> {
+    let n = u.len();
+    if n == 0 {
+        return Vec::new();
+    }
     let k = d.floor() as isize;
     let f = d - k as f64;
-    let at = |i: isize| u[i.clamp(0, u.len() as isize - 1) as usize];
-    (0..u.len() as isize)
-        .map(|n| (1.0 - f) * at(n - k) + f * at(n - k - 1))
-        .collect()
+    let at = |i: isize| u[i.clamp(0, n as isize - 1) as usize];
+    if k < 0 {
+        return (0..n as isize)
+            .map(|i| (1.0 - f) * at(i - k) + f * at(i - k - 1))
+            .collect();
+    }
+    // Interior samples (both taps inside) without the clamps.
+    let lo = (k + 1).clamp(0, n as isize) as usize;
+    let hi = (n as isize + k).clamp(lo as isize, n as isize) as usize;
+    let mut out = Vec::with_capacity(n);
+    for i in 0..lo {
+        let i = i as isize;
+        out.push((1.0 - f) * at(i - k) + f * at(i - k - 1));
+    }
+    let ku = k.max(0) as usize;
+    if hi > lo {
+        let (a, b) = (&u[lo - ku..hi - ku], &u[lo - ku - 1..hi - ku - 1]);
+        out.extend(a.iter().zip(b).map(|(x, y)| (1.0 - f) * x + f * y));
+    }
+    for i in hi..n {
+        let i = i as isize;
+        out.push((1.0 - f) * at(i - k) + f * at(i - k - 1));
+    }
+    out
 }
 
 /// Slew limit `|u[n] - u[n-1]| <= step`.
