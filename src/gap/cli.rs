@@ -103,6 +103,19 @@ pub struct BenchArgs {
     /// Write the benchmark JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Truth of the synthetic flights: `linear` (the model plus the hidden effect) or `sim` (the
+    /// piloted flexible Sim with the effect in its signal path: model error in every flight).
+    #[arg(long, value_enum, default_value = "linear")]
+    pub truth: BenchTruthArg,
+}
+
+/// Where `xflex gap bench`'s synthetic flights come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchTruthArg {
+    /// The linear model (the diagnosis' own) plus the hidden effect.
+    Linear,
+    /// The piloted flexible Sim (src/gap/simtruth.rs).
+    Sim,
 }
 
 /// `xflex gap convert` arguments.
@@ -226,6 +239,13 @@ pub fn run_diagnosis(
 /// about `cases` cases (one sixth "none", one twelfth two-effect, the rest spread over the 12
 /// effects).
 pub fn bench_command(args: &BenchArgs) -> anyhow::Result<i32> {
+    if args.truth == BenchTruthArg::Sim {
+        return crate::gap::simtruth::sim_bench_command(
+            args.cases,
+            args.seed,
+            args.json.as_deref(),
+        );
+    }
     use crate::gap::bench::{run_bench, BenchOptions};
     let n_kinds = crate::gap::effects::EffectKind::ALL.len();
     let none_cases = (args.cases / 6).max(2);
