@@ -485,7 +485,7 @@ mod tests {
             let b1 = 0.005 * k_max * (100.0f64).powf(ib as f64 / 39.0);
             for ir in 0..14 {
                 let r = 1.5 + 0.5 * ir as f64;
-                let betas: Vec<f64> = (0..3).map(|j| b1 * r.powi(j as i32)).collect();
+                let betas: Vec<f64> = (0..3i32).map(|j| b1 * r.powi(j)).collect();
                 let fit = fit_roger_with_roots(&t, &betas).unwrap();
                 if best
                     .as_ref()
