@@ -22,9 +22,14 @@ use crate::model::ss::StateSpace;
 /// Which model replays the flight.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ModelArg {
+    /// Both replays; the one closer to the flight on the TRAINING segments is the base (the
+    /// linear model for flights it explains, the piloted Sim for flights with the vehicle's own
+    /// nonlinearities in them, e.g. any `xflex run` log).
+    Auto,
     /// The linear NDoF model (perturbation about the trim).
     Linear,
-    /// The nonlinear piloted simulation.
+    /// The nonlinear piloted simulation; the diagnosis is then taken against it, with the
+    /// vehicle's own actuator freeplay and rate limits in the fast simulator's base.
     Piloted,
 }
 
@@ -46,8 +51,8 @@ pub struct GapArgs {
     pub command: Option<GapSubcommand>,
     /// Flight files: FLIGHT.csv (with FLIGHT.toml) or FLIGHT.mcap (xflex layout).
     pub flights: Vec<PathBuf>,
-    /// Replay model.
-    #[arg(long, value_enum, default_value = "linear")]
+    /// Replay model (the base the gap and the diagnosis are taken against).
+    #[arg(long, value_enum, default_value = "auto")]
     pub model: ModelArg,
     /// Write the machine-readable report here.
     #[arg(long)]
@@ -167,16 +172,41 @@ pub fn sensor_noise(v: &VehicleConfig, names: &[String]) -> Vec<SensorNoise> {
         .collect()
 }
 
-/// The effect diagnosis ([`crate::gap::diagnose::diagnose`]) on the perturbation flight, with
-/// the augmented model's perturbation outputs for the "after" gap
-/// ([`crate::gap::effects::simulate_with_effects`]).
+/// The piloted replay a diagnosis is taken against: its outputs as perturbations about the
+/// flight's trim (flight column order) and the vehicle's own effects it carries
+/// ([`crate::gap::replay::vehicle_base_effects`]).
+pub struct PilotedBaseline<'a> {
+    /// Piloted replay outputs, perturbations.
+    pub outputs: &'a DMatrix<f64>,
+    /// The base effects the fast simulator carries to match it.
+    pub base_effects: Vec<crate::gap::effects::Effect>,
+}
+
+/// The effect diagnosis ([`crate::gap::diagnose::diagnose_modal`]) on the perturbation flight,
+/// against the linear model or, with `piloted`, against the piloted replay; with the augmented
+/// model's perturbation outputs for the "after" gap (the piloted replay plus the verdict's
+/// change in the fast simulator, or the fast simulator with the verdict).
 pub fn run_diagnosis(
     base: &StateSpace,
     flight: &FlightData,
     noise_rms: &[f64],
+    piloted: Option<PilotedBaseline>,
 ) -> anyhow::Result<Option<DiagnosisSummary>> {
-    use crate::gap::diagnose::{diagnose, DiagnoseOptions};
-    let d = diagnose(base, flight, noise_rms, &DiagnoseOptions::default())?;
+    use crate::gap::diagnose::{diagnose_modal, DiagnoseOptions};
+    use crate::gap::effects::ModalModel;
+    use crate::gap::replay::{fast_outputs, rereference_to_piloted};
+    let modal = ModalModel::new(base, flight.dt_s())?;
+    let (data, opts) = match &piloted {
+        Some(p) => (
+            rereference_to_piloted(flight, p.outputs, &modal, &p.base_effects)?,
+            DiagnoseOptions {
+                base_effects: p.base_effects.clone(),
+                ..DiagnoseOptions::default()
+            },
+        ),
+        None => (flight.clone(), DiagnoseOptions::default()),
+    };
+    let d = diagnose_modal(&modal, &data, noise_rms, &opts)?;
     let verdict = d
         .verdict
         .iter()
@@ -212,20 +242,17 @@ pub fn run_diagnosis(
             ""
         }
     ));
-    let same_order =
-        flight.input_names == base.input_names && flight.output_names == base.output_names;
     let after_outputs = if d.verdict.is_empty() {
         None
-    } else if same_order {
-        Some(crate::gap::effects::simulate_with_effects(
-            base,
-            &d.verdict,
-            &flight.inputs,
-            flight.dt_s(),
-        )?)
     } else {
-        notes.push("flight columns not in model order: no 'after' time histories".into());
-        None
+        Some(match &piloted {
+            Some(p) => {
+                let with = fast_outputs(&modal, &d.model_effects, flight)?;
+                let without = fast_outputs(&modal, &p.base_effects, flight)?;
+                p.outputs + (with - without)
+            }
+            None => fast_outputs(&modal, &d.verdict, flight)?,
+        })
     };
     Ok(Some(DiagnosisSummary {
         verdict,
@@ -233,6 +260,45 @@ pub fn run_diagnosis(
         after_outputs,
         notes,
     }))
+}
+
+/// Mean noise-normalized MSE of `model` (perturbation outputs, flight column order) against the
+/// perturbation flight on its TRAINING segments, over the channels with a noise RMS (positions
+/// excluded, as in the diagnosis): 1 for a model that explains the flight to the noise. What
+/// `--model auto` picks the base by (held-out segments stay untouched for the diagnosis).
+pub fn training_gap(pert: &FlightData, model: &DMatrix<f64>, noise_rms: &[f64]) -> f64 {
+    let exclude = crate::gap::diagnose::DiagnoseOptions::default().exclude_outputs;
+    let rows: Vec<usize> = pert
+        .segments
+        .iter()
+        .filter(|s| s.role == super::SegmentRole::Train)
+        .flat_map(|s| pert.segment_range(s))
+        .collect();
+    let mut total = 0.0;
+    let mut channels = 0usize;
+    for (c, name) in pert.output_names.iter().enumerate() {
+        let sigma = noise_rms.get(c).copied().unwrap_or(f64::NAN);
+        if !(sigma.is_finite() && sigma > 0.0) || exclude.contains(name) {
+            continue;
+        }
+        let (mut acc, mut cnt) = (0.0, 0usize);
+        for &k in &rows {
+            let e = (pert.outputs[(k, c)] - model[(k, c)]) / sigma;
+            if e.is_finite() {
+                acc += e * e;
+                cnt += 1;
+            }
+        }
+        if cnt > 0 {
+            total += acc / cnt as f64;
+            channels += 1;
+        }
+    }
+    if channels == 0 {
+        f64::NAN
+    } else {
+        total / channels as f64
+    }
 }
 
 /// `xflex gap bench`: the withheld-effect benchmark ([`crate::gap::bench::run_bench`]) with
@@ -353,6 +419,7 @@ pub fn analyze(args: &GapArgs) -> anyhow::Result<(GapReport, Vec<FlightResult>)>
             data.n_samples() as f64 / data.sample_rate_hz,
             data.sample_rate_hz,
             match args.model {
+                ModelArg::Auto => "linear and the piloted",
                 ModelArg::Linear => "linear",
                 ModelArg::Piloted => "piloted",
             }
@@ -362,14 +429,46 @@ pub fn analyze(args: &GapArgs) -> anyhow::Result<(GapReport, Vec<FlightResult>)>
             TrimArg::Model => TrimReference::from_model(&veh, &data)?,
             TrimArg::Data => TrimReference::from_data(&data, 1.0)?,
         };
-        let replay = match args.model {
-            ModelArg::Linear => replay_linear(ss, &data, &trim)?,
-            ModelArg::Piloted => replay_piloted(&veh, &data)?,
-        };
-        times.replay_s += t.elapsed().as_secs_f64();
         let pert = trim.perturbation_flight(&data);
-        let sim = trim.output_perturbation(&data, &replay.outputs);
         let noise = sensor_noise(&veh, &data.output_names);
+        let rms: Vec<f64> = noise.iter().map(|n| n.rms).collect();
+        let mut choice_notes = Vec::new();
+        let (mut replay, chosen) = match args.model {
+            ModelArg::Linear => (replay_linear(ss, &data, &trim)?, ReplayModel::Linear),
+            ModelArg::Piloted => (replay_piloted(&veh, &data)?, ReplayModel::Piloted),
+            ModelArg::Auto => {
+                let lin = replay_linear(ss, &data, &trim)?;
+                match replay_piloted(&veh, &data) {
+                    Ok(pil) => {
+                        let gl =
+                            training_gap(&pert, &trim.output_perturbation(&data, &lin.outputs), &rms);
+                        let gp =
+                            training_gap(&pert, &trim.output_perturbation(&data, &pil.outputs), &rms);
+                        let piloted_wins = gp < gl || (gp.is_finite() && !gl.is_finite());
+                        choice_notes.push(format!(
+                            "--model auto: training-segment gap (mean normalized MSE, floor 1) \
+                             {gl:.3} linear, {gp:.3} piloted: the {} model is the base",
+                            if piloted_wins { "piloted" } else { "linear" }
+                        ));
+                        if piloted_wins {
+                            (pil, ReplayModel::Piloted)
+                        } else {
+                            (lin, ReplayModel::Linear)
+                        }
+                    }
+                    Err(e) => {
+                        choice_notes.push(format!(
+                            "--model auto: the piloted replay failed ({e:#}); the linear model \
+                             is the base"
+                        ));
+                        (lin, ReplayModel::Linear)
+                    }
+                }
+            }
+        };
+        replay.notes.extend(choice_notes);
+        times.replay_s += t.elapsed().as_secs_f64();
+        let sim = trim.output_perturbation(&data, &replay.outputs);
         progress(&format!("flight {}/{nf}: localizing", fi + 1));
         let t = Instant::now();
         let loc = localize(
@@ -384,9 +483,19 @@ pub fn analyze(args: &GapArgs) -> anyhow::Result<(GapReport, Vec<FlightResult>)>
         let diag = if args.no_diagnose {
             None
         } else {
-            progress(&format!("flight {}/{nf}: diagnosing", fi + 1));
-            let rms: Vec<f64> = noise.iter().map(|n| n.rms).collect();
-            run_diagnosis(ss, &pert, &rms)?
+            progress(&format!(
+                "flight {}/{nf}: diagnosing against the {} model",
+                fi + 1,
+                match chosen {
+                    ReplayModel::Linear => "linear",
+                    ReplayModel::Piloted => "piloted",
+                }
+            ));
+            let piloted = (chosen == ReplayModel::Piloted).then(|| PilotedBaseline {
+                outputs: &sim,
+                base_effects: crate::gap::replay::vehicle_base_effects(&veh, &data),
+            });
+            run_diagnosis(ss, &pert, &rms, piloted)?
         };
         times.diagnose_s += t.elapsed().as_secs_f64();
         let mut diagnosis_notes = Vec::new();
@@ -420,10 +529,7 @@ pub fn analyze(args: &GapArgs) -> anyhow::Result<(GapReport, Vec<FlightResult>)>
             condition: data.condition.into(),
             sample_rate_hz: data.sample_rate_hz,
             n_samples: data.n_samples(),
-            model: match args.model {
-                ModelArg::Linear => ReplayModel::Linear,
-                ModelArg::Piloted => ReplayModel::Piloted,
-            },
+            model: chosen,
             load_notes: data.load_notes.clone(),
             replay_notes: replay.notes.clone(),
             verdict,

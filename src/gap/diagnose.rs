@@ -77,6 +77,12 @@ pub struct DiagnoseOptions {
     /// leaves a large gap that a library effect lowers a little but significantly, and that
     /// must not be named as the cause (measured on Sim-truth "none" flights, src/gap/simtruth.rs).
     pub min_step_close: f64,
+    /// Effects the base model already carries (the vehicle's own actuator freeplay and rate
+    /// limits when the base is the piloted replay, [`super::replay::vehicle_base_effects`]):
+    /// simulated in the base run and never reported; a candidate of the same kind on the same
+    /// target replaces the base one, so its fitted parameter is the total (e.g. the whole
+    /// freeplay width, not the excess over the nominal).
+    pub base_effects: Vec<Effect>,
 }
 
 impl Default for DiagnoseOptions {
@@ -93,6 +99,7 @@ impl Default for DiagnoseOptions {
             shortlist_fraction: 0.02,
             threads: 2,
             min_step_close: 0.2,
+            base_effects: Vec::new(),
         }
     }
 }
@@ -158,6 +165,9 @@ pub struct BandGap {
 pub struct Diagnosis {
     /// Selected effects (empty: no significant unmodelled effect).
     pub verdict: Vec<Effect>,
+    /// Every effect of the final model: the base model's own (possibly replaced by a verdict
+    /// entry) and the verdict; what the "after" model flies.
+    pub model_effects: Vec<Effect>,
     /// The first step's candidates, best first.
     pub ranking: Vec<CandidateScore>,
     /// Every step's candidates.
@@ -184,6 +194,18 @@ pub struct Diagnosis {
     pub time_s: f64,
 }
 
+/// `effects` with `e` added; an effect of the same kind on the same target is replaced (its
+/// parameter is refitted as a total, see [`DiagnoseOptions::base_effects`]).
+pub fn with_effect(effects: &[Effect], e: &Effect) -> Vec<Effect> {
+    let mut all: Vec<Effect> = effects
+        .iter()
+        .filter(|x| !(x.kind == e.kind && x.target == e.target))
+        .cloned()
+        .collect();
+    all.push(e.clone());
+    all
+}
+
 /// Working data of a diagnosis.
 struct Ctx<'a> {
     modal: &'a ModalModel,
@@ -202,7 +224,10 @@ struct Ctx<'a> {
 
 /// The current model: base plus selected effects, simulated.
 struct Current {
+    /// Every effect of the current model: the base effects (possibly replaced) and the selected.
     effects: Vec<Effect>,
+    /// The base model's own effects (not reported).
+    base: Vec<Effect>,
     modal: ModalModel,
     run: SimRun,
     /// Linear response of the current model (mode effects applied, before the sensor effects)
@@ -217,6 +242,7 @@ impl Current {
     /// The current model and its run, with the per-input responses.
     fn new(
         effects: Vec<Effect>,
+        base: Vec<Effect>,
         modal: ModalModel,
         run: SimRun,
         threads: usize,
@@ -232,10 +258,34 @@ impl Current {
         });
         Ok(Self {
             effects,
+            base,
             modal,
             run,
             per_input,
         })
+    }
+
+    /// The selected effects: those of the model that the base does not carry as they are.
+    fn selected(&self) -> Vec<Effect> {
+        self.effects
+            .iter()
+            .filter(|e| !self.base.contains(e))
+            .cloned()
+            .collect()
+    }
+
+    /// Whether the model already carries `kind` on `target` beyond the base.
+    fn has_selected(&self, kind: EffectKind, target: &str) -> bool {
+        self.effects
+            .iter()
+            .any(|e| e.kind == kind && e.target == target && !self.base.contains(e))
+    }
+
+    /// Whether the model carries `kind` on `target` at all (base or selected).
+    fn carries(&self, kind: EffectKind, target: &str) -> bool {
+        self.effects
+            .iter()
+            .any(|e| e.kind == kind && e.target == target)
     }
 
     /// Whether the input effects already on column `j` are all linear time-invariant (no rate
@@ -256,6 +306,10 @@ impl Current {
 /// on the column before the delay, a missing actuator description): the caller re-simulates.
 fn lti_input_delta(ctx: &Ctx, cur: &Current, e: &Effect) -> Option<DMatrix<f64>> {
     let m = &cur.modal;
+    if cur.carries(e.kind, &e.target) {
+        // The candidate replaces an effect the model carries: not a filter of the current run.
+        return None;
+    }
     let cols: Vec<usize> = if e.kind == EffectKind::TransportDelay && e.target == "all" {
         (0..m.input_names.len()).collect()
     } else {
@@ -541,8 +595,7 @@ fn delta(ctx: &Ctx, cur: &Current, e: &Effect) -> DMatrix<f64> {
                     return sensor_lin(d);
                 }
             }
-            let mut all = cur.effects.clone();
-            all.push(e.clone());
+            let all = with_effect(&cur.effects, e);
             let Ok(u2) = ctx.modal.apply_input_effects(&all, &ctx.u) else {
                 return zero();
             };
@@ -578,8 +631,7 @@ fn delta(ctx: &Ctx, cur: &Current, e: &Effect) -> DMatrix<f64> {
             sensor_lin(y - before)
         }
         EffectKind::SensorScale | EffectKind::SensorBias | EffectKind::SensorBandwidth => {
-            let mut all = cur.effects.clone();
-            all.push(e.clone());
+            let all = with_effect(&cur.effects, e);
             match m.apply_sensor_effects(&all, &cur.run.y_raw) {
                 Ok(y) => y - &cur.run.y,
                 Err(_) => zero(),
@@ -664,7 +716,7 @@ fn screen(ctx: &Ctx, cur: &Current, r: &DMatrix<f64>, opts: &DiagnoseOptions) ->
                 params: probe,
             });
         };
-    let already = |k: EffectKind, t: &str| cur.effects.iter().any(|e| e.kind == k && e.target == t);
+    let already = |k: EffectKind, t: &str| cur.has_selected(k, t);
     for &j in &ctx.excited {
         let name = m.input_names[j].clone();
         let col: Vec<f64> = cur.run.u_eff.column(j).iter().copied().collect();
@@ -1078,9 +1130,27 @@ pub fn diagnose_modal(
         max_lag: (opts.acf_max_lag_s / modal.dt_s).round() as usize,
     };
     let mut notes = Vec::new();
-    let base_run = modal.simulate(&[], &ctx.u)?;
+    let base = opts.base_effects.clone();
+    let base_run = modal.simulate(&base, &ctx.u)?;
     let r_base = ctx.residual(&base_run.y);
-    let mut cur = Current::new(Vec::new(), modal.clone(), base_run.clone(), opts.threads)?;
+    let mut cur = Current::new(
+        base.clone(),
+        base.clone(),
+        modal.with_mode_effects(&base)?,
+        base_run.clone(),
+        opts.threads,
+    )?;
+    if !base.is_empty() {
+        notes.push(format!(
+            "base model carries {} effects of its own (not reported; a candidate of the same \
+             kind and target replaces one): {}",
+            base.len(),
+            base.iter()
+                .map(|e| format!("{} {}", e.kind.name(), e.target))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
     let mut steps = Vec::new();
     let n_ho = ctx.count(&ctx.ho) as f64;
     for step in 0..opts.max_effects {
@@ -1188,8 +1258,14 @@ pub fn diagnose_modal(
             break;
         };
         let e = Effect::new(best.effect, &best.target, best.params.clone());
+        let replaced = cur
+            .effects
+            .iter()
+            .find(|x| x.kind == e.kind && x.target == e.target)
+            .map(|x| format!(" (replaces the base model's {:?})", x.params))
+            .unwrap_or_default();
         notes.push(format!(
-            "step {}: {} on `{}` params {:?} (held-out BIC gain {:.1}, z {:.1}, p {:.2e})",
+            "step {}: {} on `{}` params {:?}{replaced} (held-out BIC gain {:.1}, z {:.1}, p {:.2e})",
             step + 1,
             e.kind.name(),
             e.target,
@@ -1198,11 +1274,10 @@ pub fn diagnose_modal(
             best.z,
             best.p_value
         ));
-        let mut effects = std::mem::take(&mut cur.effects);
-        effects.push(e);
+        let effects = with_effect(&cur.effects, &e);
         let cur_modal = modal.with_mode_effects(&effects)?;
         let cur_run = modal.simulate(&effects, &ctx.u)?;
-        cur = Current::new(effects, cur_modal, cur_run, opts.threads)?;
+        cur = Current::new(effects, base.clone(), cur_modal, cur_run, opts.threads)?;
     }
     // Gaps before and after on held-out segments.
     let r_after = ctx.residual(&cur.run.y);
@@ -1248,7 +1323,7 @@ pub fn diagnose_modal(
     let remaining = gap_after - floor > 4.0 * se + 0.02;
     let no_close = gap_significant
         && remaining
-        && (cur.effects.is_empty() || shrink.is_some_and(|s| s < opts.closes_threshold));
+        && (cur.selected().is_empty() || shrink.is_some_and(|s| s < opts.closes_threshold));
     let channels: Vec<ChannelGap> = ctx
         .ch
         .iter()
@@ -1302,7 +1377,8 @@ pub fn diagnose_modal(
         ));
     }
     Ok(Diagnosis {
-        verdict: cur.effects,
+        verdict: cur.selected(),
+        model_effects: cur.effects,
         ranking: steps.first().cloned().unwrap_or_default(),
         steps,
         channels,

@@ -13,18 +13,16 @@
 //!   second of the flight (for flights whose trim the model does not reproduce).
 //! * **Piloted**: the nonlinear [`Sim`] (noise off, control law off), started at the trim and
 //!   stepped at the vehicle's frame rate (an integer number of frames per sample) with the
-//!   recorded commands. `Sim` takes pilot inputs, not actuator commands, so this adapter projects
-//!   each sample's surface commands onto the stick mixer (least squares over the surfaces; the
-//!   throttle commands go to the levers): exact for flights flown through the mixer (every
-//!   `xflex run` log), a projection otherwise, and the replay's notes give the part of the command
-//!   the mixer cannot represent. A direct `Sim::step_commands` would remove the projection.
+//!   recorded actuator commands flown directly ([`Sim::step_commands`]: no stick, mixer or
+//!   control law in between, so flights flown with the control law on, or with surfaces moved
+//!   independently, replay exactly as commanded), each held over its sample.
 //!
 //! Masked flight samples do not matter to the replay (it needs only the commands); the metrics
 //! skip them.
 
 use std::time::Instant;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 use super::FlightData;
 use crate::config::vehicle::{StartCondition, VehicleConfig, MPS_PER_KT};
@@ -69,14 +67,9 @@ impl TrimReference {
     /// model was built from.
     pub fn from_model(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Result<Self> {
         let c = data.condition;
-        let mut opts = SimOptions::from_config(vehicle);
+        let (mut opts, _) = sim_options_at(vehicle, c, vehicle.rate_hz);
         opts.noise = false;
         opts.fcs = false;
-        opts.start = StartCondition::Trim {
-            eas_mps: c.keas * MPS_PER_KT,
-            altitude_m: c.altitude_m,
-            fuel_fraction: c.fuel,
-        };
         let sim = Sim::new(vehicle, &opts)?;
         let f = sim.frame();
         let inputs = data
@@ -312,44 +305,38 @@ pub fn replay_linear(
     })
 }
 
-/// Piloted replay through the nonlinear [`Sim`] (see the module doc).
-pub fn replay_piloted(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Result<Replay> {
-    let t = Instant::now();
-    let c = data.condition;
-    let substeps = ((vehicle.rate_hz / data.sample_rate_hz).round() as usize).max(1);
+/// Sim options that start trimmed at the flight condition `c` and step an integer number of
+/// frames per sample of a `sample_rate_hz` recording (the vehicle's frame rate rounded to a
+/// multiple of it); returns the options and the frames per sample. Noise, control law and fuel
+/// handling stay as the vehicle config has them: the caller sets what its flight needs.
+pub fn sim_options_at(
+    vehicle: &VehicleConfig,
+    c: super::FlightCondition,
+    sample_rate_hz: f64,
+) -> (SimOptions, usize) {
+    let substeps = ((vehicle.rate_hz / sample_rate_hz).round() as usize).max(1);
     let mut opts = SimOptions::from_config(vehicle);
-    opts.noise = false;
-    opts.fcs = false;
-    opts.rate_hz = data.sample_rate_hz * substeps as f64;
+    opts.rate_hz = sample_rate_hz * substeps as f64;
     opts.start = StartCondition::Trim {
         eas_mps: c.keas * MPS_PER_KT,
         altitude_m: c.altitude_m,
         fuel_fraction: c.fuel,
     };
+    (opts, substeps)
+}
+
+/// Piloted replay through the nonlinear [`Sim`] (see the module doc): the recorded actuator
+/// commands flown directly ([`Sim::step_commands`]), each held over its sample.
+pub fn replay_piloted(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Result<Replay> {
+    let t = Instant::now();
+    let c = data.condition;
+    let (mut opts, substeps) = sim_options_at(vehicle, c, data.sample_rate_hz);
+    opts.noise = false;
+    opts.fcs = false;
     let mut sim = Sim::new(vehicle, &opts)?;
     let trim = TrimReference::from_model(vehicle, data)?;
     let ai = index_map(&data.input_names, sim.actuator_names(), "flight input")?;
     let si = index_map(&data.output_names, sim.sensor_names(), "flight output")?;
-    let nact = sim.actuator_names().len();
-    // Surface baseline = trim positions; the mixer as a (surfaces x 3) matrix.
-    let trim_pos: Vec<f64> = sim.frame().actuator_command[..nact].to_vec();
-    let surfaces: Vec<usize> = (0..nact)
-        .filter(|ch| !vehicle.throttle_channels.contains(ch))
-        .collect();
-    let mut m = DMatrix::zeros(surfaces.len(), 3);
-    for (axis, list) in vehicle.mixer.iter().enumerate() {
-        for &(ch, gain) in list {
-            if let Some(r) = surfaces.iter().position(|&s| s == ch) {
-                m[(r, axis)] += gain;
-            }
-        }
-    }
-    let mtm = m.transpose() * &m;
-    let pinv = mtm
-        .clone()
-        .try_inverse()
-        .map(|inv| inv * m.transpose())
-        .ok_or_else(|| anyhow::anyhow!("the stick mixer has a dependent axis"))?;
     let n = data.n_samples();
     let mut out = DMatrix::from_element(n, si.len(), f64::NAN);
     let record = |out: &mut DMatrix<f64>, k: usize, sim: &Sim| {
@@ -358,35 +345,20 @@ pub fn replay_piloted(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Res
         }
     };
     record(&mut out, 0, &sim);
-    let (mut res2, mut cmd2, mut clamped) = (0.0, 0.0, 0usize);
-    let mut cmd = vec![0.0; nact];
+    // Commands start at the trim; a missing (non-finite) sample holds the previous command.
+    let mut cmd = sim.trim_commands();
+    let mut held = 0usize;
     for k in 0..n.saturating_sub(1) {
-        cmd.copy_from_slice(&trim_pos);
-        for (c, &a) in ai.iter().enumerate() {
-            cmd[a] = data.inputs[(k, c)];
-        }
-        let d = DVector::from_iterator(
-            surfaces.len(),
-            surfaces.iter().map(|&s| cmd[s] - trim_pos[s]),
-        );
-        let e: DVector<f64> = &pinv * &d;
-        let r: DVector<f64> = &d - &m * &e;
-        res2 += r.norm_squared();
-        cmd2 += d.norm_squared();
-        if e.iter().any(|v| v.abs() > 1.0) {
-            clamped += 1;
-        }
-        let mut input = PilotInput {
-            pitch: e[0],
-            roll: e[1],
-            yaw: e[2],
-            ..PilotInput::default()
-        };
-        for (i, &ch) in vehicle.throttle_channels.iter().enumerate().take(2) {
-            input.throttle[i] = cmd[ch];
+        for (col, &a) in ai.iter().enumerate() {
+            let v = data.inputs[(k, col)];
+            if v.is_finite() {
+                cmd[a] = v;
+            } else {
+                held += 1;
+            }
         }
         for _ in 0..substeps {
-            sim.step(&input);
+            sim.step_commands(&cmd);
         }
         record(&mut out, k + 1, &sim);
     }
@@ -409,28 +381,24 @@ pub fn replay_piloted(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Res
     }
     let mut notes = vec![format!(
         "piloted Sim replay at {} Hz ({substeps} frames per sample), noise and control law off, \
-         from the trim at {:.2} KEAS",
+         the recorded actuator commands flown directly from the trim at {:.2} KEAS",
         opts.rate_hz, c.keas
     )];
-    let frac = if cmd2 > 0.0 {
-        (res2 / cmd2).sqrt()
-    } else {
-        0.0
-    };
-    notes.push(format!(
-        "surface commands projected onto the stick mixer: unrepresented part {:.2e} of the \
-         command perturbation RMS{}",
-        frac,
-        if frac > 0.01 {
-            " (the flight moves surfaces independently; the piloted replay flies only the \
-             mixer's part; the linear replay flies them all)"
-        } else {
-            ""
-        }
-    ));
-    if clamped > 0 {
+    let missing: Vec<&str> = sim
+        .actuator_names()
+        .iter()
+        .filter(|a| !data.input_names.contains(a))
+        .map(|a| a.as_str())
+        .collect();
+    if !missing.is_empty() {
         notes.push(format!(
-            "{clamped} samples need a stick effort beyond +-1 and were clipped by the Sim"
+            "actuators without a recorded command held at trim: {}",
+            missing.join(", ")
+        ));
+    }
+    if held > 0 {
+        notes.push(format!(
+            "{held} missing command samples held at the previous command"
         ));
     }
     Ok(Replay {
@@ -499,16 +467,9 @@ impl Default for ExampleProgram {
 /// training and a held-out segment.
 pub fn fly_example(vehicle: &VehicleConfig, prog: &ExampleProgram) -> anyhow::Result<FlightData> {
     let c = prog.condition;
-    let substeps = ((vehicle.rate_hz / prog.sample_rate_hz).round() as usize).max(1);
-    let mut opts = SimOptions::from_config(vehicle);
+    let (mut opts, substeps) = sim_options_at(vehicle, c, prog.sample_rate_hz);
     opts.noise = true;
     opts.seed = prog.seed;
-    opts.rate_hz = prog.sample_rate_hz * substeps as f64;
-    opts.start = StartCondition::Trim {
-        eas_mps: c.keas * MPS_PER_KT,
-        altitude_m: c.altitude_m,
-        fuel_fraction: c.fuel,
-    };
     let mut sim = Sim::new(vehicle, &opts)?;
     let nact = sim.actuator_names().len();
     let nsen = sim.sensor_names().len();
@@ -584,4 +545,108 @@ pub fn fly_example(vehicle: &VehicleConfig, prog: &ExampleProgram) -> anyhow::Re
         ],
         load_notes: Vec::new(),
     })
+}
+
+/// The vehicle's own actuator nonlinearities and delays as library effects on the flight's
+/// input columns, for a diagnosis whose base is the piloted replay: the replay carries them, so
+/// the fast simulator that predicts each candidate's signature must too (a withheld freeplay is
+/// then fitted as the whole width, and a delay or gain candidate sees the freeplay it passes
+/// through). Freeplay and transport delay wherever the actuator has them; a rate limit only where
+/// the flight's command comes within 10 % of it (elsewhere it never acts and would only cost
+/// time). Hysteresis has no library effect and is left to the replay.
+pub fn vehicle_base_effects(vehicle: &VehicleConfig, data: &FlightData) -> Vec<super::effects::Effect> {
+    use super::effects::EffectKind;
+    let mut out = Vec::new();
+    let dt = data.dt_s();
+    for (col, name) in data.input_names.iter().enumerate() {
+        let Some(a) = vehicle.actuators.iter().find(|a| &a.name == name) else {
+            continue;
+        };
+        if a.delay_s > 0.0 {
+            out.push(super::effects::Effect::new(
+                EffectKind::TransportDelay,
+                name,
+                vec![a.delay_s],
+            ));
+        }
+        if a.rate_limit_per_s.is_finite() {
+            let peak_rate = data
+                .inputs
+                .column(col)
+                .as_slice()
+                .windows(2)
+                .filter(|w| w[0].is_finite() && w[1].is_finite())
+                .map(|w| ((w[1] - w[0]) / dt).abs())
+                .fold(0.0, f64::max);
+            if peak_rate > 0.9 * a.rate_limit_per_s {
+                out.push(super::effects::Effect::new(
+                    EffectKind::RateLimit,
+                    name,
+                    vec![a.rate_limit_per_s],
+                ));
+            }
+        }
+        if a.freeplay_width > 0.0 {
+            out.push(super::effects::Effect::new(
+                EffectKind::Freeplay,
+                name,
+                vec![a.freeplay_width],
+            ));
+        }
+    }
+    out
+}
+
+/// The fast simulator's outputs with `effects` on a perturbation flight, in the flight's column
+/// order (the simulator's columns are the model's; the flight's may be in any order, and a
+/// flight output the model lacks is NaN). Non-finite commands fly as zero perturbation.
+pub fn fast_outputs(
+    modal: &super::effects::ModalModel,
+    effects: &[super::effects::Effect],
+    pert: &FlightData,
+) -> anyhow::Result<DMatrix<f64>> {
+    let n = pert.n_samples();
+    let mut u = DMatrix::zeros(n, modal.input_names.len());
+    for (j, name) in modal.input_names.iter().enumerate() {
+        if let Some(c) = pert.input_index(name) {
+            for k in 0..n {
+                let v = pert.inputs[(k, c)];
+                u[(k, j)] = if v.is_finite() { v } else { 0.0 };
+            }
+        }
+    }
+    let y = modal.simulate(effects, &u)?.y;
+    let mut out = DMatrix::from_element(n, pert.output_names.len(), f64::NAN);
+    for (c, name) in pert.output_names.iter().enumerate() {
+        if let Some(i) = modal.output_names.iter().position(|o| o == name) {
+            out.set_column(c, &y.column(i));
+        }
+    }
+    Ok(out)
+}
+
+/// A perturbation flight re-referenced to the piloted replay, for a diagnosis with the fast
+/// simulator `modal` and `base_effects`: its outputs are `flight - (piloted - fast base run)`, so
+/// the diagnosis' own base run reproduces the piloted replay exactly and every candidate's
+/// signature (a linear prediction) is judged against the residual from the nonlinear Sim.
+/// `pert` is the flight as perturbations about the trim, `piloted_pert` the piloted replay's
+/// outputs as perturbations about the same trim (flight column order).
+pub fn rereference_to_piloted(
+    pert: &FlightData,
+    piloted_pert: &DMatrix<f64>,
+    modal: &super::effects::ModalModel,
+    base_effects: &[super::effects::Effect],
+) -> anyhow::Result<FlightData> {
+    let lin = fast_outputs(modal, base_effects, pert)?;
+    let mut out = pert.clone();
+    for k in 0..out.outputs.nrows() {
+        for c in 0..out.outputs.ncols() {
+            if lin[(k, c)].is_finite() {
+                out.outputs[(k, c)] -= piloted_pert[(k, c)] - lin[(k, c)];
+            }
+        }
+    }
+    out.load_notes
+        .push("baseline: the piloted replay (residual against the Sim)".into());
+    Ok(out)
 }

@@ -59,13 +59,16 @@ use super::bench::{
 };
 use super::diagnose::{diagnose_modal, DiagnoseOptions, Diagnosis};
 use super::effects::{delay, lowpass_foh, resonance, Effect, EffectKind, ModalModel};
-use super::replay::{replay_piloted, ReplayModel, TrimReference};
+use super::replay::{
+    replay_piloted, rereference_to_piloted, sim_options_at, vehicle_base_effects, ReplayModel,
+    TrimReference,
+};
 use super::synth::{design_inputs, heldout_visibility, InputDesign, SynthOptions};
 use super::FlightData;
-use crate::config::vehicle::{StartCondition, VehicleConfig, MPS_PER_KT};
+use crate::config::vehicle::VehicleConfig;
 use crate::model::actuator::ActuatorKind;
 use crate::model::ss::StateSpace;
-use crate::sim::{PilotInput, Sim, SimOptions};
+use crate::sim::{PilotInput, Sim};
 
 /// The stick-to-surface mixer the truth flights use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
@@ -325,18 +328,11 @@ impl SimTruthBed {
         }
         let c = o.layout.condition;
         let fs = o.layout.sample_rate_hz;
-        let substeps = ((veh.rate_hz / fs).round() as usize).max(1);
-        let mut so = SimOptions::from_config(&veh);
+        let (mut so, substeps) = sim_options_at(&veh, c, fs);
         so.noise = o.noise;
         so.seed = seed;
         so.fcs = false;
         so.hold_fuel = o.hold_fuel;
-        so.rate_hz = fs * substeps as f64;
-        so.start = StartCondition::Trim {
-            eas_mps: c.keas * MPS_PER_KT,
-            altitude_m: c.altitude_m,
-            fuel_fraction: c.fuel,
-        };
         let mut sim = Sim::new(&veh, &so)?;
         let base_cmd = sim.trim_commands();
         let trim_in = sim.trim_input();
@@ -459,9 +455,10 @@ impl SimTruthBed {
     /// Diagnoses a Sim-truth flight as `xflex gap FLIGHT` does: model trim at the recorded
     /// condition, perturbations, the linear model. With [`ReplayModel::Piloted`] the baseline the
     /// residual is taken against is the piloted replay (the noise-free Sim flying the recorded
-    /// commands through the mixer): the flight handed to the diagnosis is the perturbation flight
-    /// minus (piloted replay - the diagnosis' linear base run), so the linear model's effect signatures are judged
-    /// against the residual from the nonlinear model.
+    /// commands): the flight handed to the diagnosis is the perturbation flight minus (piloted
+    /// replay - the diagnosis' base run), and the base run carries the vehicle's own actuator
+    /// freeplay and active rate limits ([`vehicle_base_effects`]), so the linear model's effect
+    /// signatures are judged against the residual from the nonlinear model.
     pub fn diagnose(
         &self,
         flight: &FlightData,
@@ -469,17 +466,20 @@ impl SimTruthBed {
         dopts: &DiagnoseOptions,
     ) -> anyhow::Result<Diagnosis> {
         let trim = TrimReference::from_model(&self.vehicle, flight)?;
-        let mut pert = trim.perturbation_flight(flight);
+        let pert = trim.perturbation_flight(flight);
         if model == ReplayModel::Piloted {
-            // The correction is taken against the diagnosis' own fast simulator (not the dense
-            // linear replay), so that the base run the diagnosis forms gives back exactly the
-            // piloted replay.
+            // The vehicle's own actuator nonlinearities are in the replay, so they are the
+            // diagnosis' base effects too; the correction is taken against the diagnosis' own
+            // fast simulator, so that its base run gives back exactly the piloted replay.
             let rp = replay_piloted(&self.vehicle, flight)?;
+            let base = vehicle_base_effects(&self.vehicle, flight);
             let rp = trim.output_perturbation(flight, &rp.outputs);
-            let lin = self.modal.simulate(&[], &pert.inputs)?.y;
-            pert.outputs -= rp - lin;
-            pert.load_notes
-                .push("baseline: the piloted replay (residual against the Sim)".into());
+            let pert = rereference_to_piloted(&pert, &rp, &self.modal, &base)?;
+            let opts = DiagnoseOptions {
+                base_effects: base,
+                ..dopts.clone()
+            };
+            return diagnose_modal(&self.modal, &pert, &self.noise, &opts);
         }
         diagnose_modal(&self.modal, &pert, &self.noise, dopts)
     }

@@ -807,6 +807,35 @@ impl Sim {
                 0.0
             };
         }
+        self.advance(input)
+    }
+
+    /// Advances one frame with the actuator commands given directly (rad for surfaces, 0..1 for
+    /// throttles, in [`Sim::actuator_names`] order), bypassing the sticks, the control law and
+    /// the mixer: a recorded flight's surface commands replayed as they were sent (the replay in
+    /// `xflex gap --model piloted`). A non-finite or missing command holds the trim command.
+    /// Pure: no I/O, no clock, no allocation.
+    pub fn step_commands(&mut self, commands: &[f64]) -> &Frame {
+        self.commands.copy_from_slice(&self.baseline_command);
+        for (e, &ch) in self.throttle_channels.iter().enumerate() {
+            self.commands[ch] = self.trim_input.throttle[e];
+        }
+        for (i, c) in self.commands.iter_mut().enumerate() {
+            if let Some(&v) = commands.get(i) {
+                if v.is_finite() {
+                    *c = v;
+                }
+            }
+        }
+        for &ch in &self.throttle_channels {
+            self.commands[ch] = self.commands[ch].clamp(0.0, 1.0);
+        }
+        self.advance(&PilotInput::default())
+    }
+
+    /// Steps 2-4 of a frame from the commands already in `self.commands`; `input` is recorded in
+    /// the frame.
+    fn advance(&mut self, input: &PilotInput) -> &Frame {
         // 2. Actuators and engines (held over the rigid-body step); fuel burnt at the engines'
         //    TSFC (engines flame out on empty tanks), mass properties at the frame's mid fuel.
         let old_surf = self.surf_mid;
