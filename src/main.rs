@@ -351,9 +351,10 @@ struct RunArgs {
     /// File holding the command port's shared secret (at least 16 bytes; chmod 600).
     #[arg(long)]
     command_secret_file: Option<PathBuf>,
-    /// Programmed stick doublet AXIS:AMPLITUDE:START_S:WIDTH_S, e.g. pitch:0.2:1.0:0.5.
+    /// Programmed stick doublet AXIS:AMPLITUDE:START_S:WIDTH_S, e.g. pitch:0.2:1.0:0.5
+    /// (repeatable: the doublets add).
     #[arg(long)]
-    doublet: Option<String>,
+    doublet: Vec<String>,
     /// Exit non-zero when overruns exceed this.
     #[arg(long)]
     max_overruns: Option<u64>,
@@ -693,12 +694,15 @@ fn exit_code(s: &RunSummary) -> ExitCode {
 fn cmd_run(a: RunArgs) -> Result<ExitCode> {
     let (cfg, sim) = build_sim(&a.condition)?;
     let rate = 1.0 / sim.dt_s();
-    let stepper: Box<dyn Stepper + Send> = match &a.doublet {
-        Some(d) => Box::new(Scripted::new(
-            sim,
-            StickDoublet::parse(d).map_err(anyhow::Error::msg)?,
-        )),
-        None => Box::new(sim),
+    let stepper: Box<dyn Stepper + Send> = if a.doublet.is_empty() {
+        Box::new(sim)
+    } else {
+        let doublets = a
+            .doublet
+            .iter()
+            .map(|d| StickDoublet::parse(d).map_err(anyhow::Error::msg))
+            .collect::<Result<Vec<_>>>()?;
+        Box::new(Scripted::with_doublets(sim, doublets))
     };
     let opts = RunOptions {
         rate_hz: Some(rate),

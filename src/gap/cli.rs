@@ -440,10 +440,16 @@ pub fn analyze(args: &GapArgs) -> anyhow::Result<(GapReport, Vec<FlightResult>)>
                 let lin = replay_linear(ss, &data, &trim)?;
                 match replay_piloted(&veh, &data) {
                     Ok(pil) => {
-                        let gl =
-                            training_gap(&pert, &trim.output_perturbation(&data, &lin.outputs), &rms);
-                        let gp =
-                            training_gap(&pert, &trim.output_perturbation(&data, &pil.outputs), &rms);
+                        let gl = training_gap(
+                            &pert,
+                            &trim.output_perturbation(&data, &lin.outputs),
+                            &rms,
+                        );
+                        let gp = training_gap(
+                            &pert,
+                            &trim.output_perturbation(&data, &pil.outputs),
+                            &rms,
+                        );
                         let piloted_wins = gp < gl || (gp.is_finite() && !gl.is_finite());
                         choice_notes.push(format!(
                             "--model auto: training-segment gap (mean normalized MSE, floor 1) \

@@ -408,6 +408,55 @@ pub struct ResampleStats {
     pub nan_samples: usize,
 }
 
+/// The mean over each grid interval `[t_k, t_k + dt)` of a command stream held from each stamp
+/// to the next (zero-order hold), per column: the sample a zero-order-hold replay must fly when
+/// the commands are denser than the grid (e.g. an xflex log with commands every 1 ms frame and
+/// sensors at `--log-rate 100`). Point interpolation there would take the command of the
+/// interval's first frame only, so a step anywhere else in the interval would fly up to one
+/// sample late; the mean keeps its timing to first order (the command's integral is exact).
+/// `None` when a column holds a non-finite value (the caller keeps the interpolation, which
+/// bridges and masks those).
+pub fn interval_means(s: &RawStream, grid: &Grid) -> Option<Vec<Vec<f64>>> {
+    let t = &s.t_s;
+    if t.is_empty() || s.cols.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
+        return None;
+    }
+    let mut out = Vec::with_capacity(s.cols.len());
+    for col in &s.cols {
+        let mut v = Vec::with_capacity(grid.n);
+        let mut i = 0usize; // the stamp in effect at the interval start
+        for k in 0..grid.n {
+            let a = grid.t0_s + k as f64 * grid.dt_s;
+            let b = a + grid.dt_s;
+            while i + 1 < t.len() && t[i + 1] <= a {
+                i += 1;
+            }
+            // Before the first stamp the first command holds (as the interpolation does).
+            let mut acc = 0.0;
+            let mut lo = a;
+            let mut j = i;
+            while lo < b {
+                let hi = if j + 1 < t.len() { t[j + 1].min(b) } else { b };
+                if hi > lo {
+                    acc += col[j] * (hi - lo);
+                    lo = hi;
+                }
+                if j + 1 < t.len() && t[j + 1] <= b {
+                    j += 1;
+                } else {
+                    break;
+                }
+            }
+            if lo < b {
+                acc += col[j] * (b - lo);
+            }
+            v.push(acc / grid.dt_s);
+        }
+        out.push(v);
+    }
+    Some(out)
+}
+
 /// Resamples `s` onto `grid` by linear interpolation. Grid points between two stamps farther
 /// apart than `max_gap_s`, or next to a NaN sample, are NaN (masked), unless `bridge` is set, in
 /// which case gaps and NaNs are bridged linearly between the nearest finite samples and the
@@ -590,7 +639,19 @@ pub fn assemble(
     let in_gap = opts
         .max_gap_s
         .unwrap_or(3.0 * median_step(&inputs.t_s).max(med));
-    let (ucols, bridged, ust) = resample(inputs, &grid, in_gap, true);
+    let (mut ucols, bridged, ust) = resample(inputs, &grid, in_gap, true);
+    // Commands denser than the grid (at least 1.5 per sample, no gap or NaN): interval means.
+    let in_step = median_step(&inputs.t_s);
+    if in_step.is_finite() && in_step < grid.dt_s / 1.5 && ust.gaps == 0 {
+        if let Some(means) = interval_means(inputs, &grid) {
+            ucols = means;
+            notes.push(format!(
+                "commands ({:.0} Hz) denser than the {rate} Hz grid: each sample is the mean of \
+                 the held commands over its interval (a zero-order-hold replay keeps their timing)",
+                1.0 / in_step
+            ));
+        }
+    }
     if yst.on_grid {
         notes.push(format!(
             "time stamps uniform at {rate} Hz: no resampling ({} samples)",

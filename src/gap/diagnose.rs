@@ -206,6 +206,43 @@ pub fn with_effect(effects: &[Effect], e: &Effect) -> Vec<Effect> {
     all
 }
 
+/// Standard error of the held-out mean normalized MSE under the noise alone (Gaussian, coloured:
+/// `var(mean n^2) = 2 sigma^4 sum_tau rho(tau)^2 / N`), from the correlation of the residual `r`.
+fn heldout_standard_error(ctx: &Ctx, r: &DMatrix<f64>) -> f64 {
+    let mut se2 = 0.0;
+    for &i in &ctx.ch {
+        let mut acc = 0.0;
+        let mut cnt = 0usize;
+        for run in &ctx.ho_runs {
+            let e: Vec<f64> = run.clone().map(|k| nan_to_zero(r[(k, i)])).collect();
+            let len = e.len();
+            if len < 4 {
+                continue;
+            }
+            let c0: f64 = e.iter().map(|v| v * v).sum::<f64>() / len as f64;
+            if c0 <= 0.0 {
+                continue;
+            }
+            let mut s = 1.0;
+            for tau in 1..=ctx.max_lag.min(len - 1) {
+                let c = lag_product(&e, tau) / len as f64;
+                s += 2.0 * (c / c0).powi(2);
+            }
+            acc += s * len as f64;
+            cnt += len;
+        }
+        let nn = cnt.max(1) as f64;
+        se2 += 2.0 * (acc / nn) / nn;
+    }
+    se2.sqrt() / ctx.ch.len() as f64
+}
+
+/// Whether a held-out mean normalized MSE `gap` is significantly above the noise floor (1):
+/// more than four standard errors plus 0.02 (the noise RMS itself is known to a few per cent).
+fn gap_is_significant(gap: f64, se: f64) -> bool {
+    gap - 1.0 > 4.0 * se + 0.02
+}
+
 /// Working data of a diagnosis.
 struct Ctx<'a> {
     modal: &'a ModalModel,
@@ -1155,6 +1192,27 @@ pub fn diagnose_modal(
     let n_ho = ctx.count(&ctx.ho) as f64;
     for step in 0..opts.max_effects {
         let r = ctx.residual(&cur.run.y);
+        // Nothing to explain when the current held-out gap is at the noise floor: an effect
+        // fitted there can only be fitting the noise or a replay artefact.
+        let gap_now = {
+            let v = channel_nmse(&ctx, &ctx.ho, &r);
+            ctx.ch.iter().map(|&i| v[i]).sum::<f64>() / ctx.ch.len() as f64
+        };
+        if !gap_is_significant(gap_now, heldout_standard_error(&ctx, &r)) {
+            notes.push(if step == 0 {
+                format!(
+                    "no significant unmodelled effect: the held-out gap {gap_now:.3} is at the \
+                     noise floor (1)"
+                )
+            } else {
+                format!(
+                    "step {}: the remaining held-out gap {gap_now:.3} is at the noise floor; \
+                     selection stops",
+                    step + 1
+                )
+            });
+            break;
+        }
         let mut cands = screen(&ctx, &cur, &r, opts);
         cands.sort_by(|a, b| b.screen.total_cmp(&a.screen));
         // Shortlist: best of each kind plus the best overall.
@@ -1285,42 +1343,15 @@ pub fn diagnose_modal(
     let na = channel_nmse(&ctx, &ctx.ho, &r_after);
     let mean = |v: &[f64]| ctx.ch.iter().map(|&i| v[i]).sum::<f64>() / ctx.ch.len() as f64;
     let (gap_before, gap_after) = (mean(&nb), mean(&na));
-    // Standard error of the mean normalized MSE under the noise alone (Gaussian, coloured:
-    // var(mean n^2) = 2 sigma^4 sum_tau rho(tau)^2 / N), from the after-residual's correlation.
-    let mut se2 = 0.0;
-    for &i in &ctx.ch {
-        let mut acc = 0.0;
-        let mut cnt = 0usize;
-        for run in &ctx.ho_runs {
-            let e: Vec<f64> = run.clone().map(|k| nan_to_zero(r_after[(k, i)])).collect();
-            let len = e.len();
-            if len < 4 {
-                continue;
-            }
-            let c0: f64 = e.iter().map(|v| v * v).sum::<f64>() / len as f64;
-            if c0 <= 0.0 {
-                continue;
-            }
-            let mut s = 1.0;
-            for tau in 1..=ctx.max_lag.min(len - 1) {
-                let c = lag_product(&e, tau) / len as f64;
-                s += 2.0 * (c / c0).powi(2);
-            }
-            acc += s * len as f64;
-            cnt += len;
-        }
-        let nn = cnt.max(1) as f64;
-        se2 += 2.0 * (acc / nn) / nn;
-    }
-    let se = se2.sqrt() / ctx.ch.len() as f64;
+    let se = heldout_standard_error(&ctx, &r_after);
     let floor = 1.0;
-    let gap_significant = gap_before - floor > 4.0 * se + 0.02;
+    let gap_significant = gap_is_significant(gap_before, se);
     let shrink = if gap_significant {
         Some(1.0 - (gap_after - floor) / (gap_before - floor))
     } else {
         None
     };
-    let remaining = gap_after - floor > 4.0 * se + 0.02;
+    let remaining = gap_is_significant(gap_after, se);
     let no_close = gap_significant
         && remaining
         && (cur.selected().is_empty() || shrink.is_some_and(|s| s < opts.closes_threshold));

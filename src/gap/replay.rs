@@ -554,7 +554,10 @@ pub fn fly_example(vehicle: &VehicleConfig, prog: &ExampleProgram) -> anyhow::Re
 /// through). Freeplay and transport delay wherever the actuator has them; a rate limit only where
 /// the flight's command comes within 10 % of it (elsewhere it never acts and would only cost
 /// time). Hysteresis has no library effect and is left to the replay.
-pub fn vehicle_base_effects(vehicle: &VehicleConfig, data: &FlightData) -> Vec<super::effects::Effect> {
+pub fn vehicle_base_effects(
+    vehicle: &VehicleConfig,
+    data: &FlightData,
+) -> Vec<super::effects::Effect> {
     use super::effects::EffectKind;
     let mut out = Vec::new();
     let dt = data.dt_s();

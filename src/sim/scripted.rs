@@ -85,16 +85,22 @@ impl StickDoublet {
     }
 }
 
-/// A stepper that adds a programmed doublet to the stick it is given.
+/// A stepper that adds programmed doublets to the stick it is given.
 pub struct Scripted<S: Stepper> {
     inner: S,
-    doublet: StickDoublet,
+    doublets: Vec<StickDoublet>,
 }
 
 impl<S: Stepper> Scripted<S> {
     /// Wraps `inner` so `doublet` is added to its stick input.
     pub fn new(inner: S, doublet: StickDoublet) -> Self {
-        Self { inner, doublet }
+        Self::with_doublets(inner, vec![doublet])
+    }
+
+    /// Wraps `inner` so every doublet of `doublets` is added to its stick input (overlapping
+    /// doublets on one axis add; the sum is clipped to the stick's travel).
+    pub fn with_doublets(inner: S, doublets: Vec<StickDoublet>) -> Self {
+        Self { inner, doublets }
     }
 }
 
@@ -106,12 +112,17 @@ impl<S: Stepper> Stepper for Scripted<S> {
         // The frame about to be computed ends at (index + 1) dt.
         let t = (self.inner.frame().frame_index + 1) as f64 * self.inner.dt_s();
         let mut u = *input;
-        let v = self.doublet.value(t);
-        match self.doublet.axis {
-            StickAxis::Pitch => u.pitch = (u.pitch + v).clamp(-1.0, 1.0),
-            StickAxis::Roll => u.roll = (u.roll + v).clamp(-1.0, 1.0),
-            StickAxis::Yaw => u.yaw = (u.yaw + v).clamp(-1.0, 1.0),
+        for d in &self.doublets {
+            let v = d.value(t);
+            match d.axis {
+                StickAxis::Pitch => u.pitch += v,
+                StickAxis::Roll => u.roll += v,
+                StickAxis::Yaw => u.yaw += v,
+            }
         }
+        u.pitch = u.pitch.clamp(-1.0, 1.0);
+        u.roll = u.roll.clamp(-1.0, 1.0);
+        u.yaw = u.yaw.clamp(-1.0, 1.0);
         self.inner.step(&u)
     }
     fn frame(&self) -> &Frame {
