@@ -130,61 +130,12 @@ enum ModelCommand {
 enum FcsCommand {
     /// Gain and phase margins of the BFF loop broken at the flap command (Nyquist with the
     /// unstable poles counted, cross-checked by closed-loop eigenvalues).
-    Margins {
-        /// Equivalent airspeed, knots.
-        #[arg(long)]
-        keas: f64,
-        /// Fuel fraction 0..1.
-        #[arg(long, default_value_t = 0.5)]
-        fuel: f64,
-        /// Altitude, ft.
-        #[arg(long, default_value_t = 5000.0)]
-        alt_ft: f64,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Margins(xflex::fcs::cli::MarginsArgs),
     /// Open- vs closed-loop flutter sweep over KEAS at each fuel fraction.
-    Flutter {
-        /// Fuel fractions, comma separated.
-        #[arg(long, value_delimiter = ',', default_value = "0.2,0.5,0.8")]
-        fuel: Vec<f64>,
-        /// Altitude, ft.
-        #[arg(long, default_value_t = 5000.0)]
-        alt_ft: f64,
-        /// Lowest KEAS of the sweep.
-        #[arg(long, default_value_t = 60.0)]
-        keas_min: f64,
-        /// Highest KEAS of the sweep (the closed loop flutters near 1.2-1.35x the open-loop
-        /// BFF speed, above 150 KEAS at most fuels).
-        #[arg(long, default_value_t = 170.0)]
-        keas_max: f64,
-        /// Sweep step, kt.
-        #[arg(long, default_value_t = 10.0)]
-        keas_step: f64,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Flutter(xflex::fcs::cli::FcsFlutterArgs),
     /// Margins table over fuel x speed (multiples of the open-loop BFF speed) against
     /// MIL-F-9490D (6 dB gain, 45 deg phase).
-    Table {
-        /// Fuel fractions (rows), comma separated.
-        #[arg(long, value_delimiter = ',', default_value = "0,0.2,0.5,0.8,1")]
-        fuel: Vec<f64>,
-        /// Speeds as multiples of the open-loop BFF speed at each fuel, comma separated.
-        #[arg(long, value_delimiter = ',', default_value = "1,1.05,1.1,1.15")]
-        ratios: Vec<f64>,
-        /// Altitude, ft.
-        #[arg(long, default_value_t = 5000.0)]
-        alt_ft: f64,
-        /// Also sweep for the closed-loop flutter speed at each fuel.
-        #[arg(long)]
-        flutter: bool,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Table(xflex::fcs::cli::TableArgs),
 }
 
 #[derive(Subcommand)]
@@ -499,56 +450,17 @@ fn run() -> Result<ExitCode> {
         Command::Gap(a) => Ok(ExitCode::from(
             u8::try_from(xflex::gap::cli::gap_command(&a)?).unwrap_or(1),
         )),
-        Command::Fcs(FcsCommand::Margins {
-            keas,
-            fuel,
-            alt_ft,
-            json,
-        }) => {
-            check_fuel(fuel)?;
-            let args = xflex::fcs::cli::MarginsArgs {
-                keas,
-                fuel,
-                alt_ft,
-                json,
-            };
-            print!("{}", xflex::fcs::cli::margins_command(&args)?);
+        Command::Fcs(FcsCommand::Margins(a)) => {
+            check_fuel(a.fuel)?;
+            print!("{}", xflex::fcs::cli::margins_command(&a)?);
             Ok(ExitCode::SUCCESS)
         }
-        Command::Fcs(FcsCommand::Flutter {
-            fuel,
-            alt_ft,
-            keas_min,
-            keas_max,
-            keas_step,
-            json,
-        }) => {
-            let args = xflex::fcs::cli::FcsFlutterArgs {
-                fuel,
-                alt_ft,
-                keas_min,
-                keas_max,
-                keas_step,
-                json,
-            };
-            print!("{}", xflex::fcs::cli::flutter_command(&args)?);
+        Command::Fcs(FcsCommand::Flutter(a)) => {
+            print!("{}", xflex::fcs::cli::flutter_command(&a)?);
             Ok(ExitCode::SUCCESS)
         }
-        Command::Fcs(FcsCommand::Table {
-            fuel,
-            ratios,
-            alt_ft,
-            flutter,
-            json,
-        }) => {
-            let args = xflex::fcs::cli::TableArgs {
-                fuel,
-                ratios,
-                alt_ft,
-                flutter,
-                json,
-            };
-            print!("{}", xflex::fcs::cli::table_command(&args)?);
+        Command::Fcs(FcsCommand::Table(a)) => {
+            print!("{}", xflex::fcs::cli::table_command(&a)?);
             Ok(ExitCode::SUCCESS)
         }
         Command::Maneuver(a) => {

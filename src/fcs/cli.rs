@@ -1,6 +1,6 @@
 //! `xflex fcs margins` and `xflex fcs flutter`: the BFF suppression law's loop margins at one
-//! flight condition and its open- vs closed-loop flutter sweep, on the default vehicle (plain
-//! argument structs; `main.rs` maps its clap arguments onto them).
+//! flight condition and its open- vs closed-loop flutter sweep, and `xflex fcs table`, on the
+//! default vehicle (the argument structs derive `clap::Args`; `main.rs` uses them directly).
 
 use std::fmt::Write as _;
 
@@ -16,48 +16,68 @@ use super::bff_analysis::{
 use crate::analysis::model_cli::load_default;
 use crate::config::vehicle::{VehicleConfig, M_PER_FT};
 
-/// Arguments of `xflex fcs margins`.
-#[derive(Debug, Clone)]
+/// Arguments of `xflex fcs margins` (parsed by clap in `main.rs`; the field doc comments are
+/// the `--help` text).
+#[derive(Debug, Clone, clap::Args)]
 pub struct MarginsArgs {
-    /// Equivalent airspeed, kt.
+    /// Equivalent airspeed, knots.
+    #[arg(long)]
     pub keas: f64,
     /// Fuel fraction 0..1.
+    #[arg(long, default_value_t = 0.5)]
     pub fuel: f64,
     /// Altitude, ft.
+    #[arg(long, default_value_t = 5000.0)]
     pub alt_ft: f64,
-    /// JSON instead of text.
+    /// Print JSON.
+    #[arg(long)]
     pub json: bool,
 }
 
-/// Arguments of `xflex fcs flutter`.
-#[derive(Debug, Clone)]
+/// Arguments of `xflex fcs flutter` (parsed by clap in `main.rs`; the field doc comments are
+/// the `--help` text).
+#[derive(Debug, Clone, clap::Args)]
 pub struct FcsFlutterArgs {
-    /// Fuel fractions to sweep.
+    /// Fuel fractions, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0.2,0.5,0.8")]
     pub fuel: Vec<f64>,
     /// Altitude, ft.
+    #[arg(long, default_value_t = 5000.0)]
     pub alt_ft: f64,
-    /// Lowest and highest KEAS and the step.
+    /// Lowest KEAS of the sweep.
+    #[arg(long, default_value_t = 60.0)]
     pub keas_min: f64,
-    /// Highest KEAS of the sweep.
+    /// Highest KEAS of the sweep (the closed loop flutters near 1.2-1.35x the open-loop
+    /// BFF speed, above 150 KEAS at most fuels).
+    #[arg(long, default_value_t = 170.0)]
     pub keas_max: f64,
     /// Sweep step, kt.
+    #[arg(long, default_value_t = 10.0)]
     pub keas_step: f64,
-    /// JSON instead of text.
+    /// Print JSON.
+    #[arg(long)]
     pub json: bool,
 }
 
-/// Arguments of `xflex fcs table`.
-#[derive(Debug, Clone)]
+/// Arguments of `xflex fcs table` (parsed by clap in `main.rs`; the field doc comments are
+/// the `--help` text). With `flutter`, the closed-loop flutter sweep runs upward from the
+/// highest ratio.
+#[derive(Debug, Clone, clap::Args)]
 pub struct TableArgs {
-    /// Fuel fractions (rows).
+    /// Fuel fractions (rows), comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.2,0.5,0.8,1")]
     pub fuel: Vec<f64>,
-    /// Speeds as multiples of the open-loop BFF speed at each fuel.
+    /// Speeds as multiples of the open-loop BFF speed at each fuel, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,1.05,1.1,1.15")]
     pub ratios: Vec<f64>,
     /// Altitude, ft.
+    #[arg(long, default_value_t = 5000.0)]
     pub alt_ft: f64,
-    /// Also find the closed-loop flutter speed at each fuel (a sweep upward from the last ratio).
+    /// Also sweep for the closed-loop flutter speed at each fuel.
+    #[arg(long)]
     pub flutter: bool,
-    /// JSON instead of text.
+    /// Print JSON.
+    #[arg(long)]
     pub json: bool,
 }
 
