@@ -1,6 +1,7 @@
 //! The one SVG plot writer (no plotting dependency): a figure of panels stacked top to bottom
 //! sharing one x axis; each panel has its own y axis, linear or log on either axis, line, dot and
-//! bar series with an inline legend, horizontal reference lines, axis labels with their units and
+//! bar series with an inline legend, horizontal reference lines per panel and labelled vertical
+//! reference lines through every panel (a flutter speed, say), axis labels with their units and
 //! "nice" ticks; all text is escaped. The manoeuvre plots (time histories, sweep Bode), and the gap
 //! report's time overlays, Bode with coherence and gap by band use it. The output is a standalone
 //! SVG document that any browser, `rsvg-convert` or cairosvg renders; [`check_well_formed`] is a
@@ -142,6 +143,35 @@ impl Panel {
     }
 }
 
+/// A vertical reference line at one abscissa, drawn dashed through every panel of a figure
+/// (e.g. a flutter speed on a V-g / V-f plot), optionally labelled at the top of the first panel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VLine {
+    /// Abscissa (x-axis units); the line is skipped when it lies outside the drawn x range.
+    pub x: f64,
+    /// Stroke and label colour (CSS).
+    pub colour: String,
+    /// Text written just right of the line inside the first panel (empty: none).
+    pub label: String,
+}
+
+impl VLine {
+    /// An unlabelled line at `x` in `colour`.
+    pub fn new(x: f64, colour: &str) -> Self {
+        Self {
+            x,
+            colour: colour.to_string(),
+            label: String::new(),
+        }
+    }
+
+    /// The same line with a label.
+    pub fn labelled(mut self, label: impl Into<String>) -> Self {
+        self.label = label.into();
+        self
+    }
+}
+
 /// A figure: title, shared x axis, panels stacked top to bottom.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
@@ -155,6 +185,8 @@ pub struct Figure {
     pub x_range: Option<(f64, f64)>,
     /// The panels.
     pub panels: Vec<Panel>,
+    /// Vertical reference lines through every panel (they do not widen a fitted x range).
+    pub vlines: Vec<VLine>,
     /// Width, px.
     pub width_px: f64,
     /// Height of each panel, px.
@@ -240,6 +272,7 @@ impl Figure {
             x_scale: Scale::Linear,
             x_range: None,
             panels: Vec::new(),
+            vlines: Vec::new(),
             width_px: 760.0,
             panel_height_px: 190.0,
         }
@@ -254,6 +287,12 @@ impl Figure {
     /// The same figure with `panel` appended.
     pub fn with_panel(mut self, panel: Panel) -> Self {
         self.panels.push(panel);
+        self
+    }
+
+    /// The same figure with the vertical reference line `line` added.
+    pub fn with_vline(mut self, line: VLine) -> Self {
+        self.vlines.push(line);
         self
     }
 
@@ -387,6 +426,25 @@ impl Figure {
                         w - MR,
                         escape(c)
                     );
+                }
+            }
+            for vl in &self.vlines {
+                if xa.contains(vl.x) {
+                    let x = xa.px(vl.x);
+                    let c = escape(&vl.colour);
+                    let _ = writeln!(
+                        s,
+                        r#"<line x1="{x:.1}" y1="{top:.1}" x2="{x:.1}" y2="{bottom:.1}" stroke="{c}" stroke-dasharray="4 3"/>"#
+                    );
+                    if i == 0 && !vl.label.is_empty() {
+                        let _ = writeln!(
+                            s,
+                            r#"<text x="{:.1}" y="{:.1}" fill="{c}">{}</text>"#,
+                            x + 4.0,
+                            top + 15.0,
+                            escape(&vl.label)
+                        );
+                    }
                 }
             }
             let _ = writeln!(
@@ -903,6 +961,8 @@ mod tests {
             .log_x()
             .with_panel(top)
             .with_panel(bars)
+            .with_vline(VLine::new(1.0, "red").labelled("flutter <1 Hz> & \"so\""))
+            .with_vline(VLine::new(1e6, "blue").labelled("off the axis"))
     }
 
     #[test]
@@ -930,6 +990,19 @@ mod tests {
         let svg = fig.to_svg();
         assert!(!svg.contains("NaN") && !svg.contains("inf"));
         assert!(svg.contains("model &quot;A&quot; &amp; &apos;B&apos;"));
+        // The vertical line inside the x range is drawn in both panels and labelled once; the
+        // one outside is not drawn.
+        assert_eq!(
+            svg.matches(r#"stroke="red" stroke-dasharray="4 3""#)
+                .count(),
+            2
+        );
+        assert_eq!(
+            svg.matches("flutter &lt;1 Hz&gt; &amp; &quot;so&quot;")
+                .count(),
+            1
+        );
+        assert!(!svg.contains("off the axis") && !svg.contains(r#"stroke="blue""#));
     }
 
     #[test]
