@@ -1,7 +1,8 @@
 //! The figures the CLI writes are well-formed SVG documents with the panels and series they
 //! promise: the gap report's time overlay, Bode with coherence and gap by band (`xflex gap
-//! FLIGHT --report DIR`) and a manoeuvre's time history (`xflex maneuver NAME --out DIR`). All
-//! of them come from the one SVG writer, `xflex::analysis::plot`.
+//! FLIGHT --report DIR`), a manoeuvre's time history (`xflex maneuver NAME --out DIR`) and the
+//! V-g / V-f plots of `xflex flutter --benchmark NAME --plot FILE` and `xflex flutter --vehicle
+//! --plot FILE`. All of them come from the one SVG writer, `xflex::analysis::plot`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -94,5 +95,49 @@ fn a_manoeuvre_time_history_is_well_formed() {
     // The input panel on top, then at least the commanded channel.
     assert!(panels(&text) >= 2);
     assert!(text.contains(">time (s)<"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_flutter_v_g_v_f_figures_are_well_formed() {
+    let dir = fresh_dir("flutter");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A benchmark: damping over frequency, one line per p-k mode in each panel (Goland: seven),
+    // the mode names as the legend of the top panel, the p-k flutter speed through both panels.
+    let p = dir.join("goland.svg");
+    xflex(&[
+        "flutter",
+        "--benchmark",
+        "goland",
+        "--plot",
+        p.to_str().unwrap(),
+    ]);
+    let text = svg(&dir, "goland.svg");
+    assert_eq!(panels(&text), 2);
+    assert_eq!(text.matches("<polyline").count(), 2 * 7);
+    for label in [
+        ">damping g<",
+        ">frequency (rad/s)<",
+        ">airspeed (m/s)<",
+        ">1B<",
+        ">5T<",
+    ] {
+        assert!(text.contains(label), "{label}");
+    }
+    assert_eq!(text.matches("stroke=\"red\" stroke-dasharray").count(), 2);
+    // The vehicle's NDoF sweep: growth rate over frequency, the crossing labelled.
+    let p = dir.join("vehicle.svg");
+    xflex(&["flutter", "--vehicle", "--plot", p.to_str().unwrap()]);
+    let text = svg(&dir, "vehicle.svg");
+    assert_eq!(panels(&text), 2);
+    assert_eq!(text.matches("<polyline").count(), 2);
+    for label in [
+        ">max Re(lambda) (1/s)<",
+        ">frequency (Hz)<",
+        ">KEAS<",
+        ">flutter ",
+    ] {
+        assert!(text.contains(label), "{label}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,11 +1,11 @@
 //! Library entry point of the `flutter` CLI command: load a benchmark (built-in name) or a case
 //! file, run p-k and RFA state-space flutter, and return text or JSON; optionally write a V-g / V-f
-//! plot as a hand-written SVG.
+//! plot (SVG, by the shared [`crate::analysis::plot`] writer).
 
 use crate::analysis::flutter::{
     pk_sweep, state_space_sweep, static_divergence_speed, GafSource, PkPoint,
 };
-use crate::analysis::plot::{fmt_tick, ticks};
+use crate::analysis::plot::{Figure, Panel, Series, VLine};
 use crate::analysis::wing::{build_typical_section, build_wing, AnalysisConfig, Case, CaseFile};
 use crate::model::rfa::{fit_roger, LagRule};
 use anyhow::Context;
@@ -236,23 +236,11 @@ pub fn render_text(r: &FlutterReport) -> String {
     s
 }
 
-/// V-g (top) and V-f (bottom) plot, one polyline per mode, as a standalone SVG document.
+/// V-g (top) and V-f (bottom) plot, one line per p-k tracked mode (legend on the top panel,
+/// damping clipped to +-1), the g = 0 line dashed and the p-k flutter speed as a red dashed
+/// vertical line, as a standalone SVG document (drawn by [`crate::analysis::plot`]).
 pub fn render_svg(r: &FlutterReport) -> String {
-    const W: f64 = 720.0;
-    const H: f64 = 300.0;
-    const ML: f64 = 70.0;
-    const MR: f64 = 20.0;
-    const MT: f64 = 30.0;
-    const MB: f64 = 45.0;
-    let colours = [
-        "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
-    ];
     let v: Vec<f64> = r.sweep.iter().map(|p| p.speed_mps).collect();
-    let (v0, v1) = (
-        v.first().copied().unwrap_or(0.0),
-        v.last().copied().unwrap_or(1.0),
-    );
-    let nm = r.aeroelastic_mode_names.len();
     let clip_g = |g: f64| g.clamp(-1.0, 1.0);
     let g_all: Vec<f64> = r
         .sweep
@@ -266,110 +254,35 @@ pub fn render_svg(r: &FlutterReport) -> String {
         .collect();
     let (g0, g1) = range_of(&g_all, true);
     let (f0, f1) = range_of(&f_all, false);
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{}" font-family="sans-serif" font-size="12">"#,
-        2.0 * H
-    );
-    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
-    for (panel, (lo, hi, label)) in [(g0, g1, "damping g"), (f0, f1, "frequency (rad/s)")]
-        .into_iter()
-        .enumerate()
-    {
-        let oy = panel as f64 * H;
-        let x = |vv: f64| ML + (vv - v0) / (v1 - v0).max(1e-12) * (W - ML - MR);
-        let y = |yy: f64| oy + MT + (hi - yy) / (hi - lo).max(1e-12) * (H - MT - MB);
-        let _ = writeln!(
-            s,
-            r#"<rect x="{ML}" y="{}" width="{}" height="{}" fill="none" stroke="black"/>"#,
-            oy + MT,
-            W - ML - MR,
-            H - MT - MB
-        );
-        for t in ticks(v0, v1) {
-            let _ = writeln!(
-                s,
-                r#"<line x1="{0:.1}" y1="{1:.1}" x2="{0:.1}" y2="{2:.1}" stroke="black"/><text x="{0:.1}" y="{3:.1}" text-anchor="middle">{4}</text>"#,
-                x(t),
-                oy + H - MB,
-                oy + H - MB + 5.0,
-                oy + H - MB + 18.0,
-                fmt_tick(t)
-            );
-        }
-        for t in ticks(lo, hi) {
-            let _ = writeln!(
-                s,
-                r##"<line x1="{ML}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="#ddd"/><text x="{2:.1}" y="{3:.1}" text-anchor="end">{4}</text>"##,
-                y(t),
-                W - MR,
-                ML - 6.0,
-                y(t) + 4.0,
-                fmt_tick(t)
-            );
-        }
-        if panel == 0 && lo < 0.0 && hi > 0.0 {
-            let _ = writeln!(
-                s,
-                r#"<line x1="{ML}" y1="{0:.1}" x2="{1:.1}" y2="{0:.1}" stroke="black" stroke-dasharray="4 3"/>"#,
-                y(0.0),
-                W - MR
-            );
-        }
-        let _ = writeln!(
-            s,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">airspeed (m/s)</text>"#,
-            ML + 0.5 * (W - ML - MR),
-            oy + H - 8.0
-        );
-        let _ = writeln!(
-            s,
-            r#"<text transform="translate(16 {0:.1}) rotate(-90)" text-anchor="middle">{label}</text>"#,
-            oy + MT + 0.5 * (H - MT - MB)
-        );
-        for m in 0..nm {
-            let pts: Vec<String> = r
-                .sweep
-                .iter()
-                .map(|p| {
-                    let val = if panel == 0 {
-                        clip_g(p.damping_g[m])
-                    } else {
-                        p.freq_radps[m]
-                    };
-                    format!("{:.1},{:.1}", x(p.speed_mps), y(val))
-                })
-                .collect();
-            let c = colours[m % colours.len()];
-            let _ = writeln!(
-                s,
-                r#"<polyline fill="none" stroke="{c}" stroke-width="1.5" points="{}"/>"#,
-                pts.join(" ")
-            );
-            if panel == 0 {
-                let _ = writeln!(
-                    s,
-                    r#"<text x="{:.1}" y="{:.1}" fill="{c}">{}</text>"#,
-                    ML + 10.0 + 60.0 * m as f64,
-                    MT - 10.0,
-                    r.aeroelastic_mode_names[m]
-                );
-            }
-        }
-    }
+    let modes = 0..r.aeroelastic_mode_names.len();
+    let damping: Vec<Series> = modes
+        .clone()
+        .map(|m| {
+            let g = r.sweep.iter().map(|p| clip_g(p.damping_g[m])).collect();
+            Series::line(r.aeroelastic_mode_names[m].clone(), v.clone(), g)
+        })
+        .collect();
+    let frequency: Vec<Series> = modes
+        .map(|m| {
+            let f = r.sweep.iter().map(|p| p.freq_radps[m]).collect();
+            Series::line("", v.clone(), f)
+        })
+        .collect();
+    let mut top = Panel::new("damping g", damping).with_y_range(g0, g1);
+    top.hlines.push((0.0, "black".into()));
+    let mut fig = Figure::new(format!("V-g / V-f (p-k): {}", r.case), "airspeed (m/s)")
+        .with_panel(top)
+        .with_panel(Panel::new("frequency (rad/s)", frequency).with_y_range(f0, f1));
+    fig.width_px = 720.0;
+    fig.panel_height_px = 270.0;
     if let Some(vf) = r.pk_flutter_speed_mps {
-        let x = ML + (vf - v0) / (v1 - v0).max(1e-12) * (W - ML - MR);
-        let _ = writeln!(
-            s,
-            r#"<line x1="{x:.1}" y1="{MT}" x2="{x:.1}" y2="{:.1}" stroke="red" stroke-dasharray="2 2"/>"#,
-            2.0 * H - MB
-        );
+        fig = fig.with_vline(VLine::new(vf, "red"));
     }
-    s.push_str("</svg>\n");
-    s
+    fig.to_svg()
 }
 
+/// The y range of a V-g or V-f panel: the data's exact range, widened to include 0 (for the
+/// damping, also from above), a unit range when there is no finite value.
 fn range_of(v: &[f64], include_zero: bool) -> (f64, f64) {
     let mut lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
     let mut hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);

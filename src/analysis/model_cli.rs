@@ -468,77 +468,44 @@ pub fn flutter_vehicle_command(
     Ok(s)
 }
 
-/// V-g (max growth rate) and V-f plot of the NDoF sweep.
+/// V-g (max growth rate, top) and V-f (its frequency, bottom) plot of the NDoF sweep against
+/// KEAS, with the zero-growth line and each flutter crossing as a labelled dashed vertical line,
+/// as a standalone SVG document (drawn by [`crate::analysis::plot`]). The growth axis is
+/// symmetric about 0 (at least +-0.1 1/s) and the frequency axis starts at 0 (at least to 1 Hz).
 pub fn render_vehicle_svg(r: &VehicleFlutterReport) -> String {
-    let (w, h) = (640.0, 480.0);
-    let (x0, x1) = (70.0, 610.0);
-    let lo = r.keas.first().copied().unwrap_or(0.0);
-    let hi = r.keas.last().copied().unwrap_or(1.0);
-    let xs = |k: f64| x0 + (x1 - x0) * (k - lo) / (hi - lo).max(1e-9);
+    use crate::analysis::plot::{Figure, Panel, Series, VLine};
     let gmax = r
         .max_growth_per_s
         .iter()
+        .filter(|g| g.is_finite())
         .fold(0.1f64, |a, &b| a.max(b.abs()));
-    let fmax = r.freq_hz.iter().fold(1.0f64, |a, &b| a.max(b));
-    let yg = |g: f64| 130.0 - 100.0 * g / gmax;
-    let yf = |f: f64| 440.0 - 180.0 * f / fmax;
-    let poly = |pts: Vec<(f64, f64)>| {
-        pts.iter()
-            .map(|(x, y)| format!("{x:.1},{y:.1}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
-    let g: Vec<(f64, f64)> = r
-        .keas
+    let fmax = r
+        .freq_hz
         .iter()
-        .zip(&r.max_growth_per_s)
-        .map(|(&k, &g)| (xs(k), yg(g)))
-        .collect();
-    let f: Vec<(f64, f64)> = r
-        .keas
-        .iter()
-        .zip(&r.freq_hz)
-        .map(|(&k, &f)| (xs(k), yf(f)))
-        .collect();
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\">\n\
-         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-         <text x=\"70\" y=\"20\" font-size=\"14\">NDoF flutter, fuel {} : max Re(lambda) (1/s, top) and its frequency (Hz, bottom) vs KEAS</text>\n\
-         <line x1=\"{x0}\" y1=\"{:.1}\" x2=\"{x1}\" y2=\"{:.1}\" stroke=\"gray\"/>\n\
-         <polyline fill=\"none\" stroke=\"red\" points=\"{}\"/>\n\
-         <polyline fill=\"none\" stroke=\"blue\" points=\"{}\"/>\n",
-        r.fuel,
-        yg(0.0),
-        yg(0.0),
-        poly(g),
-        poly(f)
-    );
-    for k in [lo, 0.5 * (lo + hi), hi] {
-        s += &format!(
-            "<text x=\"{:.1}\" y=\"465\" font-size=\"12\">{k:.0} KEAS</text>\n",
-            xs(k) - 20.0
-        );
-    }
-    s += &format!(
-        "<text x=\"5\" y=\"{:.1}\" font-size=\"12\">+{gmax:.2}</text>\n",
-        yg(gmax)
-    );
-    s += &format!(
-        "<text x=\"5\" y=\"{:.1}\" font-size=\"12\">{fmax:.1} Hz</text>\n",
-        yf(fmax)
-    );
+        .filter(|f| f.is_finite())
+        .fold(1.0f64, |a, &b| a.max(b));
+    let growth = Series::line("", r.keas.clone(), r.max_growth_per_s.clone()).coloured("red");
+    let mut top = Panel::new("max Re(lambda) (1/s)", vec![growth]).with_y_range(-gmax, gmax);
+    top.hlines.push((0.0, "gray".into()));
+    let freq = Series::line("", r.keas.clone(), r.freq_hz.clone()).coloured("blue");
+    let mut fig = Figure::new(
+        format!(
+            "NDoF flutter, fuel {} : max Re(lambda) (1/s, top) and its frequency (Hz, bottom) vs KEAS",
+            r.fuel
+        ),
+        "KEAS",
+    )
+    .with_panel(top)
+    .with_panel(Panel::new("frequency (Hz)", vec![freq]).with_y_range(0.0, fmax));
+    // The default 760 px width, so the long title fits.
+    fig.panel_height_px = 210.0;
     for fl in &r.flutter {
-        s += &format!(
-            "<line x1=\"{0:.1}\" y1=\"30\" x2=\"{0:.1}\" y2=\"450\" stroke=\"black\" stroke-dasharray=\"4\"/>\n\
-             <text x=\"{1:.1}\" y=\"45\" font-size=\"12\">flutter {2:.1} KEAS {3:.2} Hz {4}</text>\n",
-            xs(fl.keas),
-            xs(fl.keas) + 4.0,
-            fl.keas,
-            fl.freq_hz,
-            fl.mode
-        );
+        fig = fig.with_vline(VLine::new(fl.keas, "black").labelled(format!(
+            "flutter {:.1} KEAS {:.2} Hz {}",
+            fl.keas, fl.freq_hz, fl.mode
+        )));
     }
-    s + "</svg>\n"
+    fig.to_svg()
 }
 
 /// Result of the free-free p-k / RFA state-space comparison.
