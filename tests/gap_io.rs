@@ -352,8 +352,8 @@ fn mcap_from_a_real_run_loads_and_replays() {
     let q = d.output_index("q").unwrap();
     let nz = d.output_index("Nz").unwrap();
     // The piloted replay flies the same Sim with the logged commands: it must reproduce the
-    // noise-free log to round-off of the CDR doubles and the command projection (exact for a
-    // stick-driven flight).
+    // noise-free log to round-off of the CDR doubles (the logged actuator commands are flown
+    // directly, `Sim::step_commands`).
     let pr = replay_piloted(vehicle(), &d).unwrap();
     let trim = &pr.trim;
     let fl = trim.perturbation_flight(&d);
@@ -368,7 +368,10 @@ fn mcap_from_a_real_run_loads_and_replays() {
             d.output_names[j]
         );
     }
-    assert!(pr.notes.iter().any(|n| n.contains("unrepresented part")));
+    assert!(pr
+        .notes
+        .iter()
+        .any(|n| n.contains("recorded actuator commands flown directly")));
     // The linear NDoF model about the trim, flying the same commands. The gap to the rigid Sim
     // has two parts: the linearization error, whose NRMSE grows in proportion to the input
     // amplitude (second-order terms over first-order ones), and the NDoF's elastic and

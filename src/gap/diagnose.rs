@@ -362,7 +362,8 @@ fn lti_input_delta(ctx: &Ctx, cur: &Current, e: &Effect) -> Option<DMatrix<f64>>
         if ctx.u[(0, j)] != 0.0 || cur.run.u_eff[(0, j)] != 0.0 {
             return None;
         }
-        if e.kind == EffectKind::TransportDelay && !cur.input_chain_is_lti(j) {
+        // A rate limit or freeplay on the column acts on the filtered command: no shortcut.
+        if !cur.input_chain_is_lti(j) {
             return None;
         }
         match y_sum.as_mut() {
@@ -636,8 +637,30 @@ fn delta(ctx: &Ctx, cur: &Current, e: &Effect) -> DMatrix<f64> {
             let Ok(u2) = ctx.modal.apply_input_effects(&all, &ctx.u) else {
                 return zero();
             };
-            let du = u2 - &cur.run.u_eff;
-            sensor_lin(m.simulate_linear(&du))
+            let du = &u2 - &cur.run.u_eff;
+            let mut d = if du.iter().any(|v| *v != 0.0) {
+                m.simulate_linear(&du)
+            } else {
+                zero()
+            };
+            // The actuator nonlinearities (base or candidate) of the affected inputs.
+            let inputs: Vec<usize> = if e.target == "all" {
+                (0..m.input_names.len()).collect()
+            } else {
+                match m.input_target(e) {
+                    Ok(j) => vec![j],
+                    Err(_) => return zero(),
+                }
+            };
+            match ctx
+                .modal
+                .forcing_delta(&all, &u2, cur.run.act_w.as_ref(), &inputs)
+            {
+                Ok(Some(dy)) => d += dy,
+                Ok(None) => {}
+                Err(_) => return zero(),
+            }
+            sensor_lin(d)
         }
         EffectKind::ModeFrequency | EffectKind::ModeDamping => {
             let Some(i) = m.elastic_index(&e.target) else {

@@ -20,9 +20,12 @@
 //!
 //! Definitions:
 //! * **Input effects** act on the command column in this order: delay (integer samples plus a
-//!   linear-interpolated fraction, which is exact for the step integral of a held command), rate
-//!   limit (`|du/dt| <= r`), freeplay (backlash of total width `gap`: the output stays put until
-//!   the command is more than `gap/2` away), actuator bandwidth, effectiveness (a gain).
+//!   linear-interpolated fraction, which is exact for the step integral of a held command),
+//!   actuator bandwidth, effectiveness (a gain); then **inside the actuator**, as the piloted
+//!   Sim's actuator has them, rate limit (`|servo rate| <= r`) and freeplay (backlash of total
+//!   width `gap` on the servo output: the surface stays put until the servo is more than `gap/2`
+//!   away): the Sim's own actuator is flown at >= 1 kHz with and without them and the difference
+//!   of the surface states drives the linear plant ([`ModalModel::actuator_forcing`]).
 //!   Actuator bandwidth: the actuator is in series at the input (its states are driven by the
 //!   command only), so scaling its poles by `k` multiplies the channel's transfer by
 //!   `R(s) = Act_k(s) / Act(s)`, a biproper third-order filter applied to the command; the
@@ -448,6 +451,12 @@ pub struct ModalModel {
     w_core: Vec<Vec<C64>>,
     /// Actuator companion coefficients `[d0, d1, d2]` per input, if the states exist.
     act_coef: Vec<Option<[f64; 3]>>,
+    /// The state space with each actuator's states `(pos, rate, acc)` as inputs (see
+    /// [`ModalModel::actuator_forcing`]); built on first use from `forcing_source`.
+    forcing_source: Option<std::sync::Arc<StateSpace>>,
+    forcing: std::sync::OnceLock<Option<std::sync::Arc<ModalModel>>>,
+    /// Forcing-model column of input `j`'s `pos` (then `rate`, `acc`), if it has one.
+    forcing_col: Vec<Option<usize>>,
 }
 
 /// A stable root above 1 Hz is kept when its peak input-to-row contribution reaches this
@@ -700,11 +709,12 @@ impl ModalModel {
             .iter()
             .map(|&k| (0..nc).map(|i| w[(k, i)]).collect())
             .collect();
-        let act_coef = base
+        let act_coef: Vec<Option<[f64; 3]>> = base
             .input_names
             .iter()
             .map(|nm| actuator_coefficients(base, nm))
             .collect();
+        let (forcing_source, forcing_col) = actuator_forcing_source(base, &act_coef);
         let mut out = Self {
             dt_s,
             input_names: base.input_names.clone(),
@@ -742,6 +752,9 @@ impl ModalModel {
             v_core,
             w_core,
             act_coef,
+            forcing_source,
+            forcing: std::sync::OnceLock::new(),
+            forcing_col,
         };
         for k in 0..nk {
             out.set_root(k, out.lam[k]);
@@ -1084,6 +1097,10 @@ impl ModalModel {
         let n = u.nrows();
         let (rows, eta) = model.core_pass(n, Some(&u_eff), None, true, &cubic, None, true);
         let mut y_raw = model.post(&rows, Some(&u_eff));
+        let act_w = self.actuator_forcing(effects, &u_eff, None)?;
+        if let Some(w) = &act_w {
+            y_raw += self.forcing_model()?.simulate_linear(w);
+        }
         self.add_unmodelled(effects, &u_eff, &mut y_raw)?;
         let y = self.apply_sensor_effects(effects, &y_raw)?;
         Ok(SimRun {
@@ -1091,6 +1108,7 @@ impl ModalModel {
             y_raw,
             u_eff,
             eta: eta.unwrap_or_else(|| DMatrix::zeros(n, 0)),
+            act_w,
         })
     }
 
@@ -1142,18 +1160,137 @@ impl ModalModel {
             .ok_or_else(|| unknown(e, "an output name"))
     }
 
-    /// The commands after the input effects (delay, rate limit, freeplay, bandwidth, gain, in
-    /// that order on each input).
+    /// The model with each actuator's `(pos, rate, acc)` states as inputs instead of its
+    /// command (the actuators' own rows removed), built on first use.
+    pub fn forcing_model(&self) -> Result<&ModalModel, EffectError> {
+        let m = self.forcing.get_or_init(|| {
+            let src = self.forcing_source.as_ref()?;
+            ModalModel::new(src, self.dt_s).ok().map(std::sync::Arc::new)
+        });
+        m.as_deref().ok_or_else(|| {
+            EffectError::Structure(
+                "rate_limit and freeplay need actuator states `{input}.pos`, `.rate`, `.acc` in \
+                 companion form"
+                    .into(),
+            )
+        })
+    }
+
+    /// The forcing of the actuator nonlinearities (rate limit and freeplay) in `effects`: per
+    /// input with one, the Sim's own actuator ([`crate::model::actuator::Actuator`]: exact
+    /// third-order step, rate limit by projection on the servo output, backlash after it) flown
+    /// at >= 1 kHz on the held command `u_eff`, with and without the nonlinearities, and the
+    /// difference of the surface states `(position after freeplay, servo rate, servo
+    /// acceleration)` averaged over each sample; the linear plant driven by that difference
+    /// ([`ModalModel::forcing_model`]) is the nonlinearities' effect on the outputs. A backlash on
+    /// the command before the servo would engage at the wrong time (the servo's smoothing does
+    /// not commute with it), which on the piloted Sim's flights leaves a gap in q and Nz.
+    /// `only_inputs`: compute these inputs' columns only (`None`: every input). `Ok(None)` when no
+    /// input carries a nonlinearity.
+    pub fn actuator_forcing(
+        &self,
+        effects: &[Effect],
+        u_eff: &DMatrix<f64>,
+        only_inputs: Option<&[usize]>,
+    ) -> Result<Option<DMatrix<f64>>, EffectError> {
+        let n = u_eff.nrows();
+        let mut w: Option<DMatrix<f64>> = None;
+        let n_forcing = 3 * self.forcing_col.iter().filter(|c| c.is_some()).count();
+        for j in 0..self.n_in {
+            if only_inputs.is_some_and(|o| !o.contains(&j)) {
+                continue;
+            }
+            let mut rate = f64::INFINITY;
+            let mut width = 0.0;
+            for e in effects.iter().filter(|e| {
+                matches!(e.kind, EffectKind::RateLimit | EffectKind::Freeplay)
+                    && e.target == self.input_names[j]
+            }) {
+                let x = e.main_param();
+                if e.params.len() != 1 {
+                    return Err(bad(e, "needs exactly one parameter"));
+                }
+                match e.kind {
+                    EffectKind::RateLimit if x.is_nan() || x <= 0.0 => {
+                        return Err(bad(e, "rate limit must be > 0"))
+                    }
+                    EffectKind::RateLimit => rate = rate.min(x),
+                    _ if x.is_nan() || x < 0.0 => return Err(bad(e, "freeplay gap must be >= 0")),
+                    _ => width += x,
+                }
+            }
+            if rate.is_infinite() && width == 0.0 {
+                continue;
+            }
+            let (Some(c), Some(col0)) = (self.act_coef[j], self.forcing_col[j]) else {
+                return Err(EffectError::Structure(format!(
+                    "rate_limit and freeplay on `{0}` need states `{0}.pos`, `{0}.rate`, \
+                     `{0}.acc` in companion form",
+                    self.input_names[j]
+                )));
+            };
+            let col: Vec<f64> = u_eff.column(j).iter().copied().collect();
+            let d = actuator_nonlinearity_delta(c, &col, self.dt_s, rate, width);
+            let w = w.get_or_insert_with(|| DMatrix::zeros(n, n_forcing));
+            for (q, v) in d.into_iter().enumerate() {
+                w.set_column(col0 + q, &DVector::from_vec(v));
+            }
+        }
+        Ok(w)
+    }
+
+    /// The output change when the actuator forcing goes from `old` to that of `effects` on
+    /// `u_eff` (only the inputs in `inputs` recomputed; the rest taken from `old`). `Ok(None)`
+    /// when nothing changes.
+    pub fn forcing_delta(
+        &self,
+        effects: &[Effect],
+        u_eff: &DMatrix<f64>,
+        old: Option<&DMatrix<f64>>,
+        inputs: &[usize],
+    ) -> Result<Option<DMatrix<f64>>, EffectError> {
+        let new = self.actuator_forcing(effects, u_eff, Some(inputs))?;
+        let mut dw: Option<DMatrix<f64>> = None;
+        for &j in inputs {
+            let Some(c0) = self.forcing_col[j] else {
+                continue;
+            };
+            for q in c0..c0 + 3 {
+                let a = new.as_ref().map(|w| w.column(q).clone_owned());
+                let b = old.map(|w| w.column(q).clone_owned());
+                let diff = match (a, b) {
+                    (Some(a), Some(b)) => a - b,
+                    (Some(a), None) => a,
+                    (None, Some(b)) => -b,
+                    (None, None) => continue,
+                };
+                if diff.iter().all(|v| *v == 0.0) {
+                    continue;
+                }
+                let n_forcing = 3 * self.forcing_col.iter().filter(|c| c.is_some()).count();
+                dw.get_or_insert_with(|| DMatrix::zeros(u_eff.nrows(), n_forcing))
+                    .set_column(q, &diff);
+            }
+        }
+        match dw {
+            Some(dw) => Ok(Some(self.forcing_model()?.simulate_linear(&dw))),
+            None => Ok(None),
+        }
+    }
+
+    /// The commands after the command-side input effects (delay, bandwidth, gain, in that order
+    /// on each input); rate limit and freeplay act inside the actuator
+    /// ([`ModalModel::actuator_forcing`]).
     pub fn apply_input_effects(
         &self,
         effects: &[Effect],
         u: &DMatrix<f64>,
     ) -> Result<DMatrix<f64>, EffectError> {
         let mut out = u.clone();
+        // Rate limit and freeplay act inside the actuator, on the servo output (as the piloted
+        // Sim's actuator does): see [`ModalModel::actuator_forcing`].
         let order = [
             EffectKind::TransportDelay,
-            EffectKind::RateLimit,
-            EffectKind::Freeplay,
             EffectKind::ActuatorBandwidth,
             EffectKind::ControlEffectiveness,
         ];
@@ -1315,8 +1452,11 @@ pub struct SimRun {
     pub y_raw: DMatrix<f64>,
     /// Commands after the input effects.
     pub u_eff: DMatrix<f64>,
-    /// Elastic modal coordinates (`n x n_elastic`).
+    /// Elastic modal coordinates (`n x n_elastic`) of the linear part (without the actuator
+    /// nonlinearities' forcing).
     pub eta: DMatrix<f64>,
+    /// The actuator nonlinearities' forcing ([`ModalModel::actuator_forcing`]), if any.
+    pub act_w: Option<DMatrix<f64>>,
 }
 
 fn unknown(e: &Effect, expected: &'static str) -> EffectError {
@@ -1351,6 +1491,113 @@ fn actuator_coefficients(base: &StateSpace, name: &str) -> Option<[f64; 3]> {
         return None;
     }
     Some([-base.a[(a, p)], -base.a[(a, r)], -base.a[(a, a)]])
+}
+
+/// The state space whose inputs are the actuators' `(pos, rate, acc)` states (three columns per
+/// input that has them, `B = A[:, states]` with every actuator row zeroed so the actuators stay at
+/// rest, `D = C[:, states]`), and each input's first column there.
+fn actuator_forcing_source(
+    base: &StateSpace,
+    act_coef: &[Option<[f64; 3]>],
+) -> (Option<std::sync::Arc<StateSpace>>, Vec<Option<usize>>) {
+    let idx = |name: &str, s: &str| {
+        base.state_names
+            .iter()
+            .position(|x| *x == format!("{name}.{s}"))
+    };
+    let mut cols = Vec::new();
+    let mut first = vec![None; base.input_names.len()];
+    let mut act_rows = Vec::new();
+    for (j, name) in base.input_names.iter().enumerate() {
+        if act_coef[j].is_none() {
+            continue;
+        }
+        let (Some(p), Some(r), Some(a)) = (idx(name, "pos"), idx(name, "rate"), idx(name, "acc"))
+        else {
+            continue;
+        };
+        first[j] = Some(cols.len());
+        cols.extend([p, r, a]);
+        act_rows.extend([p, r, a]);
+    }
+    if cols.is_empty() {
+        return (None, first);
+    }
+    let n = base.n_states();
+    let mut b = DMatrix::from_fn(n, cols.len(), |i, q| base.a[(i, cols[q])]);
+    for &i in &act_rows {
+        b.row_mut(i).fill(0.0);
+    }
+    let d = DMatrix::from_fn(base.n_outputs(), cols.len(), |i, q| base.c[(i, cols[q])]);
+    let names = cols.iter().map(|&c| base.state_names[c].clone()).collect();
+    let ss = StateSpace {
+        a: base.a.clone(),
+        b,
+        c: base.c.clone(),
+        d,
+        state_names: base.state_names.clone(),
+        input_names: names,
+        output_names: base.output_names.clone(),
+        state_blocks: base.state_blocks.clone(),
+    };
+    (Some(std::sync::Arc::new(ss)), first)
+}
+
+/// Surface-state difference `(position, rate, acceleration)` of the Sim's actuator with a rate
+/// limit (`rate_radps`, infinite for none) and a freeplay of total width `width_rad`, minus the
+/// same actuator without them, flying the held command `u` (one value per sample of `dt_s`) at
+/// >= 1 kHz, averaged over each sample. Starts at rest at `u[0]` with the freeplay centred.
+pub fn actuator_nonlinearity_delta(
+    c: [f64; 3],
+    u: &[f64],
+    dt_s: f64,
+    rate_radps: f64,
+    width_rad: f64,
+) -> [Vec<f64>; 3] {
+    use crate::model::actuator::{Actuator, ActuatorKind, ActuatorSpec};
+    let substeps = ((dt_s / 1e-3) - 1e-9).ceil().max(1.0) as usize;
+    let h = dt_s / substeps as f64;
+    let spec = |rate: f64, width: f64| ActuatorSpec {
+        name: String::new(),
+        kind: ActuatorKind::Surface,
+        d: c,
+        min_position: -1e3,
+        max_position: 1e3,
+        rate_limit_per_s: rate,
+        freeplay_width: width,
+        hysteresis_width: 0.0,
+        delay_s: 0.0,
+    };
+    let mut nl = Actuator::new(&spec(rate_radps, width_rad), h);
+    let mut lin = Actuator::new(&spec(f64::INFINITY, 0.0), h);
+    let u0 = u.first().copied().unwrap_or(0.0);
+    nl.reset(u0);
+    lin.reset(u0);
+    let mut out = [
+        Vec::with_capacity(u.len()),
+        Vec::with_capacity(u.len()),
+        Vec::with_capacity(u.len()),
+    ];
+    for &uk in u {
+        let mut acc = [0.0; 3];
+        for _ in 0..substeps {
+            nl.step(uk);
+            lin.step(uk);
+            acc[0] += nl.position() - lin.position();
+            acc[1] += nl.rate() - lin.rate();
+            acc[2] += nl.acceleration() - lin.acceleration();
+        }
+        for q in 0..3 {
+            out[q].push(acc[q] / substeps as f64);
+        }
+    }
+    out
+}
+
+/// Companion coefficients `[d0, d1, d2]` of input `name`'s actuator in `base`, if its states
+/// are in companion form (for tests and probes of [`actuator_nonlinearity_delta`]).
+pub fn actuator_coefficients_of(base: &StateSpace, name: &str) -> Option<[f64; 3]> {
+    actuator_coefficients(base, name)
 }
 
 /// Delays `u` by `d` samples (integer part exact, fraction by linear interpolation); the history

@@ -531,11 +531,19 @@ impl SimTruthBed {
                 Effect::new(kind, t, vec![tau])
             }
             EffectKind::RateLimit => {
+                // Below the actuator's own limit (the truth's limit replaces it): a fraction of
+                // the smaller of the command's peak rate and the nominal servo limit.
                 let rmax = col
                     .windows(2)
                     .map(|w| ((w[1] - w[0]) * fs).abs())
                     .fold(0.0, f64::max);
-                Effect::new(kind, &inp, vec![uni(0.3, 0.6, rng) * rmax])
+                let nominal = self
+                    .vehicle
+                    .actuators
+                    .iter()
+                    .find(|a| a.name == inp)
+                    .map_or(f64::INFINITY, |a| a.rate_limit_per_s);
+                Effect::new(kind, &inp, vec![uni(0.3, 0.6, rng) * rmax.min(nominal)])
             }
             EffectKind::Freeplay => Effect::new(kind, &inp, vec![uni(0.3, 1.0, rng) * peak_small]),
             EffectKind::ControlEffectiveness => {
