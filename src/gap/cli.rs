@@ -180,6 +180,12 @@ pub struct PilotedBaseline<'a> {
     pub outputs: &'a DMatrix<f64>,
     /// The base effects the fast simulator carries to match it.
     pub base_effects: Vec<crate::gap::effects::Effect>,
+    /// The vehicle the replay flew (for the refinement on the Sim, [`crate::gap::refine`]).
+    pub vehicle: &'a VehicleConfig,
+    /// The flight, absolute values.
+    pub flight: &'a FlightData,
+    /// The trim the perturbations are about.
+    pub trim: &'a TrimReference,
 }
 
 /// The effect diagnosis ([`crate::gap::diagnose::diagnose_modal`]) on the perturbation flight,
@@ -206,7 +212,24 @@ pub fn run_diagnosis(
         ),
         None => (flight.clone(), DiagnoseOptions::default()),
     };
-    let d = diagnose_modal(&modal, &data, noise_rms, &opts)?;
+    let mut d = diagnose_modal(&modal, &data, noise_rms, &opts)?;
+    // Against the piloted replay, the verdict's actuator effects are refitted with the Sim
+    // flying them (the fast simulator only approximates their signature there).
+    let refined_after = match &piloted {
+        Some(p) => crate::gap::refine::PilotedRefinement {
+            vehicle: p.vehicle,
+            flight: p.flight,
+            trim: p.trim,
+            pert: flight,
+            piloted_pert: p.outputs,
+            modal: &modal,
+            data: &data,
+            noise_rms,
+            opts: &opts,
+        }
+        .refine(&mut d, opts.threads)?,
+        None => None,
+    };
     let verdict = d
         .verdict
         .iter()
@@ -244,6 +267,8 @@ pub fn run_diagnosis(
     ));
     let after_outputs = if d.verdict.is_empty() {
         None
+    } else if let Some(a) = refined_after {
+        Some(a)
     } else {
         Some(match &piloted {
             Some(p) => {
@@ -500,6 +525,9 @@ pub fn analyze(args: &GapArgs) -> anyhow::Result<(GapReport, Vec<FlightResult>)>
             let piloted = (chosen == ReplayModel::Piloted).then(|| PilotedBaseline {
                 outputs: &sim,
                 base_effects: crate::gap::replay::vehicle_base_effects(&veh, &data),
+                vehicle: &veh,
+                flight: &data,
+                trim: &trim,
             });
             run_diagnosis(ss, &pert, &rms, piloted)?
         };

@@ -209,7 +209,26 @@ pub fn with_effect(effects: &[Effect], e: &Effect) -> Vec<Effect> {
 /// Standard error of the held-out mean normalized MSE under the noise alone (Gaussian, coloured:
 /// `var(mean n^2) = 2 sigma^4 sum_tau rho(tau)^2 / N`), from the correlation of the residual `r`.
 fn heldout_standard_error(ctx: &Ctx, r: &DMatrix<f64>) -> f64 {
-    let mut se2 = 0.0;
+    let se2: f64 = channel_variances(ctx, r).iter().sum();
+    se2.sqrt() / ctx.ch.len() as f64
+}
+
+/// Whether any cost channel's held-out normalized MSE is significantly above the noise floor
+/// (1): more than four of its own standard errors plus 0.02 (a Bonferroni-safe level over the
+/// few tens of channels). An effect seen on one channel raises the mean over all channels only
+/// a little, so the per-channel test is the sensitive one.
+fn any_channel_gap_significant(ctx: &Ctx, r: &DMatrix<f64>) -> bool {
+    let v = channel_nmse(ctx, &ctx.ho, r);
+    let var = channel_variances(ctx, r);
+    ctx.ch
+        .iter()
+        .zip(var)
+        .any(|(&i, var_i)| v[i] - 1.0 > 4.0 * var_i.sqrt() + 0.02)
+}
+
+/// Per cost channel, the variance of its held-out normalized MSE under the noise alone.
+fn channel_variances(ctx: &Ctx, r: &DMatrix<f64>) -> Vec<f64> {
+    let mut out = Vec::with_capacity(ctx.ch.len());
     for &i in &ctx.ch {
         let mut acc = 0.0;
         let mut cnt = 0usize;
@@ -232,9 +251,9 @@ fn heldout_standard_error(ctx: &Ctx, r: &DMatrix<f64>) -> f64 {
             cnt += len;
         }
         let nn = cnt.max(1) as f64;
-        se2 += 2.0 * (acc / nn) / nn;
+        out.push(2.0 * (acc / nn) / nn);
     }
-    se2.sqrt() / ctx.ch.len() as f64
+    out
 }
 
 /// Whether a held-out mean normalized MSE `gap` is significantly above the noise floor (1):
@@ -1102,14 +1121,13 @@ pub fn diagnose(
     diagnose_modal(&modal, data, noise_rms, opts)
 }
 
-/// [`diagnose`] with a prebuilt simulator (its step must equal the data's).
-pub fn diagnose_modal(
-    modal: &ModalModel,
+/// The working data of a diagnosis of `data` (checks, channel and segment index lists).
+fn build_ctx<'a>(
+    modal: &'a ModalModel,
     data: &FlightData,
     noise_rms: &[f64],
     opts: &DiagnoseOptions,
-) -> anyhow::Result<Diagnosis> {
-    let t_start = Instant::now();
+) -> anyhow::Result<Ctx<'a>> {
     anyhow::ensure!(
         (modal.dt_s - data.dt_s()).abs() < 1e-9 * data.dt_s(),
         "the simulator step {} s differs from the data's {} s",
@@ -1177,7 +1195,7 @@ pub fn diagnose_modal(
     let excited: Vec<usize> = (0..m)
         .filter(|&j| rms[j] > opts.excited_fraction * rmax && rms[j] > 0.0)
         .collect();
-    let ctx = Ctx {
+    Ok(Ctx {
         modal,
         u,
         y,
@@ -1188,7 +1206,18 @@ pub fn diagnose_modal(
         ho_runs,
         excited,
         max_lag: (opts.acf_max_lag_s / modal.dt_s).round() as usize,
-    };
+    })
+}
+
+/// [`diagnose`] with a prebuilt simulator (its step must equal the data's).
+pub fn diagnose_modal(
+    modal: &ModalModel,
+    data: &FlightData,
+    noise_rms: &[f64],
+    opts: &DiagnoseOptions,
+) -> anyhow::Result<Diagnosis> {
+    let t_start = Instant::now();
+    let ctx = build_ctx(modal, data, noise_rms, opts)?;
     let mut notes = Vec::new();
     let base = opts.base_effects.clone();
     let base_run = modal.simulate(&base, &ctx.u)?;
@@ -1215,13 +1244,13 @@ pub fn diagnose_modal(
     let n_ho = ctx.count(&ctx.ho) as f64;
     for step in 0..opts.max_effects {
         let r = ctx.residual(&cur.run.y);
-        // Nothing to explain when the current held-out gap is at the noise floor: an effect
+        // Nothing to explain when every channel's held-out gap is at the noise floor: an effect
         // fitted there can only be fitting the noise or a replay artefact.
         let gap_now = {
             let v = channel_nmse(&ctx, &ctx.ho, &r);
             ctx.ch.iter().map(|&i| v[i]).sum::<f64>() / ctx.ch.len() as f64
         };
-        if !gap_is_significant(gap_now, heldout_standard_error(&ctx, &r)) {
+        if !any_channel_gap_significant(&ctx, &r) {
             notes.push(if step == 0 {
                 format!(
                     "no significant unmodelled effect: the held-out gap {gap_now:.3} is at the \
@@ -1362,11 +1391,57 @@ pub fn diagnose_modal(
     }
     // Gaps before and after on held-out segments.
     let r_after = ctx.residual(&cur.run.y);
-    let nb = channel_nmse(&ctx, &ctx.ho, &r_base);
-    let na = channel_nmse(&ctx, &ctx.ho, &r_after);
+    let selected = cur.selected();
+    let g = held_out_gaps(&ctx, &r_base, &r_after, !selected.is_empty(), opts);
+    notes.extend(g.note.clone());
+    Ok(Diagnosis {
+        verdict: selected,
+        model_effects: cur.effects,
+        ranking: steps.first().cloned().unwrap_or_default(),
+        steps,
+        channels: g.channels,
+        bands: g.bands,
+        gap_before: g.gap_before,
+        gap_after: g.gap_after,
+        noise_floor: 1.0,
+        gap_standard_error: g.se,
+        shrink: g.shrink,
+        no_candidate_closes_it: g.no_close,
+        notes,
+        time_s: t_start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The held-out gap figures of a diagnosis (see [`held_out_gaps`]).
+struct HeldOutGaps {
+    channels: Vec<ChannelGap>,
+    bands: Vec<BandGap>,
+    gap_before: f64,
+    gap_after: f64,
+    se: f64,
+    shrink: Option<f64>,
+    no_close: bool,
+    /// The "no candidate closes it" note, when it applies.
+    note: Option<String>,
+}
+
+/// Held-out gaps before (`r_base`) and after (`r_after`), per channel and band, the shrink, and
+/// whether a significant gap remains that the selection (`selected`: anything was named) does
+/// not close.
+fn held_out_gaps(
+    ctx: &Ctx,
+    r_base: &DMatrix<f64>,
+    r_after: &DMatrix<f64>,
+    selected: bool,
+    opts: &DiagnoseOptions,
+) -> HeldOutGaps {
+    let modal = ctx.modal;
+    let sigma = &ctx.sigma;
+    let nb = channel_nmse(ctx, &ctx.ho, r_base);
+    let na = channel_nmse(ctx, &ctx.ho, r_after);
     let mean = |v: &[f64]| ctx.ch.iter().map(|&i| v[i]).sum::<f64>() / ctx.ch.len() as f64;
     let (gap_before, gap_after) = (mean(&nb), mean(&na));
-    let se = heldout_standard_error(&ctx, &r_after);
+    let se = heldout_standard_error(ctx, r_after);
     let floor = 1.0;
     let gap_significant = gap_is_significant(gap_before, se);
     let shrink = if gap_significant {
@@ -1377,7 +1452,7 @@ pub fn diagnose_modal(
     let remaining = gap_is_significant(gap_after, se);
     let no_close = gap_significant
         && remaining
-        && (cur.selected().is_empty() || shrink.is_some_and(|s| s < opts.closes_threshold));
+        && (!selected || shrink.is_some_and(|s| s < opts.closes_threshold));
     let channels: Vec<ChannelGap> = ctx
         .ch
         .iter()
@@ -1393,8 +1468,8 @@ pub fn diagnose_modal(
     let fs = 1.0 / modal.dt_s;
     let mut edges = vec![0.0, 0.5, 2.0, 8.0, 0.5 * fs + 1e-9];
     edges.retain(|&e| e <= 0.5 * fs + 1e-9);
-    let bb = band_power(&ctx, &r_base, &edges);
-    let ba = band_power(&ctx, &r_after, &edges);
+    let bb = band_power(ctx, r_base, &edges);
+    let ba = band_power(ctx, r_after, &edges);
     let bands: Vec<BandGap> = (0..edges.len() - 1)
         .map(|q| BandGap {
             lo_hz: edges[q],
@@ -1403,6 +1478,7 @@ pub fn diagnose_modal(
             after: ba[q],
         })
         .collect();
+    let mut note = None;
     if no_close {
         let mut worst: Vec<&ChannelGap> = channels.iter().collect();
         worst.sort_by(|a, b| b.after_nmse.total_cmp(&a.after_nmse));
@@ -1422,7 +1498,7 @@ pub fn diagnose_modal(
             })
             .map(|b| format!("{:.1}-{:.1} Hz", b.lo_hz, b.hi_hz))
             .unwrap_or_default();
-        notes.push(format!(
+        note = Some(format!(
             "no candidate closes it: a gap of {:.2} (floor 1) remains on held-out segments, \
              mostly in {} and the {} band",
             gap_after,
@@ -1430,22 +1506,60 @@ pub fn diagnose_modal(
             best_band
         ));
     }
-    Ok(Diagnosis {
-        verdict: cur.selected(),
-        model_effects: cur.effects,
-        ranking: steps.first().cloned().unwrap_or_default(),
-        steps,
+    HeldOutGaps {
         channels,
         bands,
         gap_before,
         gap_after,
-        noise_floor: floor,
-        gap_standard_error: se,
+        se,
         shrink,
-        no_candidate_closes_it: no_close,
-        notes,
-        time_s: t_start.elapsed().as_secs_f64(),
-    })
+        no_close,
+        note,
+    }
+}
+
+/// Recomputes `diag`'s held-out "after" figures (per channel and band, gap, shrink, "no candidate
+/// closes it") for a better prediction `y_after` of the model with its verdict (`n x p`, the
+/// simulator's output order): e.g. the verdict's actuator effects flown by the piloted Sim
+/// itself ([`super::refine`]). The "before" side is the base run, as in the diagnosis.
+pub fn regap(
+    modal: &ModalModel,
+    data: &FlightData,
+    noise_rms: &[f64],
+    opts: &DiagnoseOptions,
+    y_after: &DMatrix<f64>,
+    diag: &mut Diagnosis,
+) -> anyhow::Result<()> {
+    let ctx = build_ctx(modal, data, noise_rms, opts)?;
+    let base_run = modal.simulate(&opts.base_effects, &ctx.u)?;
+    let r_base = ctx.residual(&base_run.y);
+    let r_after = ctx.residual(y_after);
+    let g = held_out_gaps(&ctx, &r_base, &r_after, !diag.verdict.is_empty(), opts);
+    diag.notes
+        .retain(|n| !n.starts_with("no candidate closes it"));
+    diag.notes.extend(g.note);
+    diag.channels = g.channels;
+    diag.bands = g.bands;
+    diag.gap_before = g.gap_before;
+    diag.gap_after = g.gap_after;
+    diag.gap_standard_error = g.se;
+    diag.shrink = g.shrink;
+    diag.no_candidate_closes_it = g.no_close;
+    Ok(())
+}
+
+/// Training cost (noise-normalized squared residual, the diagnosis' `J`) of a prediction `y`
+/// (`n x p`, simulator output order) against `data`.
+pub fn training_cost(
+    modal: &ModalModel,
+    data: &FlightData,
+    noise_rms: &[f64],
+    opts: &DiagnoseOptions,
+    y: &DMatrix<f64>,
+) -> anyhow::Result<f64> {
+    let ctx = build_ctx(modal, data, noise_rms, opts)?;
+    let r = ctx.residual(y);
+    Ok(ctx.cost(&ctx.train, &r, None))
 }
 
 /// Whether a kind's target names an input (used by reports).

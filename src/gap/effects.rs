@@ -1165,7 +1165,9 @@ impl ModalModel {
     pub fn forcing_model(&self) -> Result<&ModalModel, EffectError> {
         let m = self.forcing.get_or_init(|| {
             let src = self.forcing_source.as_ref()?;
-            ModalModel::new(src, self.dt_s).ok().map(std::sync::Arc::new)
+            ModalModel::new(src, self.dt_s)
+                .ok()
+                .map(std::sync::Arc::new)
         });
         m.as_deref().ok_or_else(|| {
             EffectError::Structure(

@@ -19,6 +19,7 @@ use nalgebra::DMatrix;
 pub mod cli;
 pub mod data;
 pub mod localize;
+pub mod refine;
 pub mod replay;
 pub mod report;
 

@@ -328,8 +328,75 @@ pub fn sim_options_at(
 /// Piloted replay through the nonlinear [`Sim`] (see the module doc): the recorded actuator
 /// commands flown directly ([`Sim::step_commands`]), each held over its sample.
 pub fn replay_piloted(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Result<Replay> {
+    replay_piloted_with(vehicle, data, &[])
+}
+
+/// Whether the piloted Sim carries library effect `kind` itself (in its actuator model or as a
+/// command gain), so [`replay_piloted_with`] can fly it.
+pub fn sim_carries(kind: super::effects::EffectKind) -> bool {
+    use super::effects::EffectKind as K;
+    matches!(
+        kind,
+        K::TransportDelay
+            | K::RateLimit
+            | K::Freeplay
+            | K::ActuatorBandwidth
+            | K::ControlEffectiveness
+    )
+}
+
+/// [`replay_piloted`] with actuator-level library effects flown by the Sim itself: delay
+/// (added to the actuator's own), rate limit and freeplay (replacing the actuator's own, so the
+/// parameter is the total, as [`crate::gap::diagnose::DiagnoseOptions::base_effects`] reports
+/// it), actuator bandwidth (servo poles scaled, `d0 k^3, d1 k^2, d2 k`), control effectiveness
+/// (the command's perturbation about trim scaled). The exact signature of such an effect on the
+/// nonlinear Sim, where the linear fast simulator only approximates it (e.g. a freeplay's
+/// steady offset turns the aircraft, and the later manoeuvres fly from another state).
+pub fn replay_piloted_with(
+    vehicle: &VehicleConfig,
+    data: &FlightData,
+    effects: &[super::effects::Effect],
+) -> anyhow::Result<Replay> {
+    use super::effects::EffectKind as K;
     let t = Instant::now();
     let c = data.condition;
+    let mut veh = vehicle.clone();
+    let mut gain = vec![1.0; veh.actuators.len()];
+    for e in effects {
+        anyhow::ensure!(
+            sim_carries(e.kind),
+            "the piloted Sim cannot fly `{}`",
+            e.kind.name()
+        );
+        let x = e.main_param();
+        let chans: Vec<usize> = if e.target == "all" {
+            (0..veh.actuators.len())
+                .filter(|&i| !veh.throttle_channels.contains(&i))
+                .collect()
+        } else {
+            vec![veh
+                .actuators
+                .iter()
+                .position(|a| a.name == e.target)
+                .ok_or_else(|| {
+                    anyhow::anyhow!("effect target `{}` is not an actuator", e.target)
+                })?]
+        };
+        for ch in chans {
+            let a = &mut veh.actuators[ch];
+            match e.kind {
+                K::TransportDelay => a.delay_s += x,
+                K::RateLimit => a.rate_limit_per_s = x,
+                K::Freeplay => a.freeplay_width = x,
+                K::ActuatorBandwidth => {
+                    let [d0, d1, d2] = a.d;
+                    a.d = [d0 * x * x * x, d1 * x * x, d2 * x];
+                }
+                _ => gain[ch] *= x,
+            }
+        }
+    }
+    let vehicle = &veh;
     let (mut opts, substeps) = sim_options_at(vehicle, c, data.sample_rate_hz);
     opts.noise = false;
     opts.fcs = false;
@@ -346,13 +413,14 @@ pub fn replay_piloted(vehicle: &VehicleConfig, data: &FlightData) -> anyhow::Res
     };
     record(&mut out, 0, &sim);
     // Commands start at the trim; a missing (non-finite) sample holds the previous command.
-    let mut cmd = sim.trim_commands();
+    let trim_cmd = sim.trim_commands();
+    let mut cmd = trim_cmd.clone();
     let mut held = 0usize;
     for k in 0..n.saturating_sub(1) {
         for (col, &a) in ai.iter().enumerate() {
             let v = data.inputs[(k, col)];
             if v.is_finite() {
-                cmd[a] = v;
+                cmd[a] = trim_cmd[a] + gain[a] * (v - trim_cmd[a]);
             } else {
                 held += 1;
             }

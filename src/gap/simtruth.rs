@@ -474,12 +474,26 @@ impl SimTruthBed {
             let rp = replay_piloted(&self.vehicle, flight)?;
             let base = vehicle_base_effects(&self.vehicle, flight);
             let rp = trim.output_perturbation(flight, &rp.outputs);
-            let pert = rereference_to_piloted(&pert, &rp, &self.modal, &base)?;
+            let data = rereference_to_piloted(&pert, &rp, &self.modal, &base)?;
             let opts = DiagnoseOptions {
                 base_effects: base,
                 ..dopts.clone()
             };
-            return diagnose_modal(&self.modal, &pert, &self.noise, &opts);
+            let mut d = diagnose_modal(&self.modal, &data, &self.noise, &opts)?;
+            // As `xflex gap` does: the actuator effects refitted with the Sim flying them.
+            crate::gap::refine::PilotedRefinement {
+                vehicle: &self.vehicle,
+                flight,
+                trim: &trim,
+                pert: &pert,
+                piloted_pert: &rp,
+                modal: &self.modal,
+                data: &data,
+                noise_rms: &self.noise,
+                opts: &opts,
+            }
+            .refine(&mut d, opts.threads)?;
+            return Ok(d);
         }
         diagnose_modal(&self.modal, &pert, &self.noise, dopts)
     }
