@@ -98,8 +98,8 @@ fn auto_gaps(f: &xflex::gap::report::FlightReport) -> (f64, f64) {
         .split([' ', ','])
         .filter_map(|w| w.parse::<f64>().ok())
         .collect();
-    // "... (mean normalized MSE, floor 1) L linear, P piloted: ..."
-    (nums[1], nums[2])
+    // "... (mean normalized MSE, floor 1) L linear, P piloted: ..." ("1)" is not a number)
+    (nums[0], nums[1])
 }
 
 #[test]
@@ -118,16 +118,20 @@ fn own_clean_flight_is_diagnosed_against_the_piloted_replay_and_nothing_is_named
 }
 
 #[test]
-fn own_flight_with_a_loss_of_effectiveness_fault_is_named_with_its_size() {
-    let scenario = r#"
-name = "WF2L effectiveness"
-description = "WF2L at 70 % effectiveness from the first frame"
+fn own_flight_with_an_increased_freeplay_fault_is_named_with_its_size() {
+    // WF4L (left outboard flap, roll) freeplay +0.5 deg over its nominal 0.05 deg.
+    let extra = 0.5_f64.to_radians();
+    let scenario = format!(
+        r#"
+name = "WF4L freeplay"
+description = "WF4L freeplay +0.5 deg from the first frame"
 [[event]]
 time_s = 0.0
-actuator = "WF2L"
-fault = { kind = "loss_of_effectiveness", remaining_fraction = 0.7 }
-"#;
-    let f = diagnose(fly("loe", Some(scenario), 12));
+actuator = "WF4L"
+fault = {{ kind = "increased_freeplay", extra_width_rad = {extra} }}
+"#
+    );
+    let f = diagnose(fly("freeplay", Some(&scenario), 12));
     assert_eq!(f.model, ReplayModel::Piloted, "{:?}", f.replay_notes);
     let v = f
         .verdict
@@ -135,15 +139,31 @@ fault = { kind = "loss_of_effectiveness", remaining_fraction = 0.7 }
         .unwrap_or_else(|| panic!("nothing named: {:?}", f.diagnosis_notes));
     assert_eq!(
         (v.effect.as_str(), v.target.as_str()),
-        ("control_effectiveness", "WF2L"),
-        "{:?}",
-        f.verdict
-    );
-    // Issue acceptance: parameter within 15 % of the effect's size (1 - 0.7).
-    let gain = v.params["gain"].as_f64().unwrap();
-    assert!(
-        (gain - 0.7).abs() <= 0.15 * 0.3,
-        "gain {gain} (truth 0.7): {:?}",
+        ("freeplay", "WF4L"),
+        "{:?} / {:?}",
+        f.verdict,
         f.diagnosis_notes
     );
+    // Issue acceptance: parameter within 15 % of the truth, the whole width (nominal + extra,
+    // config/x56/actuators.toml).
+    let truth = 0.05_f64.to_radians() + extra;
+    let gap = v.params["gap_rad"].as_f64().unwrap();
+    assert!(
+        (gap - truth).abs() <= 0.15 * truth,
+        "gap {gap} rad (truth {truth}): {:?}",
+        f.diagnosis_notes
+    );
+    // Held-out shrink >= 0.7 (issue acceptance), from the diagnosis' note.
+    let note = f
+        .diagnosis_notes
+        .iter()
+        .find(|n| n.starts_with("held-out normalized MSE"))
+        .expect("gap note");
+    let shrink: f64 = note
+        .split("shrink ")
+        .nth(1)
+        .and_then(|t| t.split([';', ' ']).next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no shrink in {note}"));
+    assert!(shrink >= 0.7, "{note}");
 }

@@ -216,18 +216,23 @@ pub fn run_diagnosis(
     // Against the piloted replay, the verdict's actuator effects are refitted with the Sim
     // flying them (the fast simulator only approximates their signature there).
     let refined_after = match &piloted {
-        Some(p) => crate::gap::refine::PilotedRefinement {
-            vehicle: p.vehicle,
-            flight: p.flight,
-            trim: p.trim,
-            pert: flight,
-            piloted_pert: p.outputs,
-            modal: &modal,
-            data: &data,
-            noise_rms,
-            opts: &opts,
+        Some(p) => {
+            let r = crate::gap::refine::PilotedRefinement {
+                vehicle: p.vehicle,
+                flight: p.flight,
+                trim: p.trim,
+                pert: flight,
+                piloted_pert: p.outputs,
+                modal: &modal,
+                data: &data,
+                noise_rms,
+                opts: &opts,
+            };
+            match r.refine(&mut d, opts.threads)? {
+                Some(a) => Some(a),
+                None => r.rescue(&mut d, opts.threads)?,
+            }
         }
-        .refine(&mut d, opts.threads)?,
         None => None,
     };
     let verdict = d

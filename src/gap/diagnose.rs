@@ -1548,6 +1548,21 @@ pub fn regap(
     Ok(())
 }
 
+/// Held-out cost (noise-normalized squared residual) of a prediction `y` (`n x p`, simulator
+/// output order) against `data`, and the number of finite terms (its expectation under the
+/// noise alone).
+pub fn heldout_cost(
+    modal: &ModalModel,
+    data: &FlightData,
+    noise_rms: &[f64],
+    opts: &DiagnoseOptions,
+    y: &DMatrix<f64>,
+) -> anyhow::Result<(f64, f64)> {
+    let ctx = build_ctx(modal, data, noise_rms, opts)?;
+    let r = ctx.residual(y);
+    Ok((ctx.cost(&ctx.ho, &r, None), ctx.count(&ctx.ho) as f64))
+}
+
 /// Training cost (noise-normalized squared residual, the diagnosis' `J`) of a prediction `y`
 /// (`n x p`, simulator output order) against `data`.
 pub fn training_cost(

@@ -17,7 +17,9 @@
 
 use nalgebra::DMatrix;
 
-use super::diagnose::{regap, training_cost, with_effect, DiagnoseOptions, Diagnosis};
+use super::diagnose::{
+    heldout_cost, regap, training_cost, with_effect, DiagnoseOptions, Diagnosis,
+};
 use super::effects::{Effect, EffectKind, ModalModel};
 use super::replay::{fast_outputs, replay_piloted_with, sim_carries, TrimReference};
 use super::FlightData;
@@ -112,6 +114,92 @@ impl PilotedRefinement<'_> {
         self.predict(act, verdict)
             .and_then(|(y, _)| training_cost(self.modal, self.data, self.noise_rms, self.opts, &y))
             .unwrap_or(f64::INFINITY)
+    }
+
+    /// When the fast selection named nothing although a significant gap remains, the first
+    /// step's Sim-carried candidates that passed the coloured-residual test but closed too little
+    /// of the gap in the fast simulator (up to three, by held-out BIC gain) are flown by the Sim
+    /// and refitted ([`PilotedRefinement::refine`]); the best one by training cost is named if,
+    /// flown by the Sim, it closes at least `min_step_close` of the held-out excess over the
+    /// noise floor. On the piloted Sim a loss of effectiveness on one flap rolls the aircraft
+    /// away (control law off), and the later manoeuvres fly from a state the linear fast
+    /// simulator's prediction does not reach: measured, the fast candidate closed 14.8 % of the
+    /// excess. Returns the refined "after" outputs when it names one.
+    pub fn rescue(
+        &self,
+        diag: &mut Diagnosis,
+        threads: usize,
+    ) -> anyhow::Result<Option<DMatrix<f64>>> {
+        if !diag.verdict.is_empty() || !diag.no_candidate_closes_it {
+            return Ok(None);
+        }
+        let Some(step) = diag.steps.first() else {
+            return Ok(None);
+        };
+        let level = self.opts.alpha / step.len().max(1) as f64;
+        let mut cands: Vec<_> = step
+            .iter()
+            .filter(|c| sim_carries(c.effect) && c.p_value < level && c.score > 0.0)
+            .collect();
+        cands.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let mut best: Option<(Diagnosis, DMatrix<f64>, f64)> = None;
+        for c in cands.into_iter().take(3) {
+            let mut trial = diag.clone();
+            trial.verdict = vec![Effect::new(c.effect, &c.target, c.params.clone())];
+            trial.notes.clear();
+            let Some(after) = self.refine(&mut trial, threads)? else {
+                continue;
+            };
+            let act: Vec<Effect> = trial.verdict.clone();
+            let (y, _) = self.predict(&act, &act)?;
+            let j = training_cost(self.modal, self.data, self.noise_rms, self.opts, &y)?;
+            if best.as_ref().is_none_or(|b| j < b.2) {
+                best = Some((trial, after, j));
+            }
+        }
+        let Some((trial, after, _)) = best else {
+            return Ok(None);
+        };
+        // Held-out: the Sim-flown candidate must close enough of the excess.
+        let base_y = fast_outputs_modal(self)?;
+        let (j_base, n_ho) =
+            heldout_cost(self.modal, self.data, self.noise_rms, self.opts, &base_y)?;
+        let act = trial.verdict.clone();
+        let (y, _) = self.predict(&act, &act)?;
+        let (j_after, _) = heldout_cost(self.modal, self.data, self.noise_rms, self.opts, &y)?;
+        let excess = (j_base - n_ho).max(0.0);
+        let closes = if excess > 0.0 {
+            (j_base - j_after) / excess
+        } else {
+            0.0
+        };
+        let e = &trial.verdict[0];
+        if closes < self.opts.min_step_close {
+            diag.notes.push(format!(
+                "flown by the piloted Sim, the best Sim-carried candidate ({} on `{}`) closes \
+                 {:.1} % of the held-out excess (< {:.0} %): still no candidate closes it",
+                e.kind.name(),
+                e.target,
+                100.0 * closes,
+                100.0 * self.opts.min_step_close
+            ));
+            return Ok(None);
+        }
+        let mut notes = std::mem::take(&mut diag.notes);
+        notes.retain(|n| !n.starts_with("no candidate closes it"));
+        notes.push(format!(
+            "named after the piloted Sim flew it: {} on `{}` {:?} closes {:.1} % of the held-out \
+             excess (the fast simulator's version closed less than {:.0} %)",
+            e.kind.name(),
+            e.target,
+            e.params,
+            100.0 * closes,
+            100.0 * self.opts.min_step_close
+        ));
+        notes.extend(trial.notes.iter().cloned());
+        *diag = trial;
+        diag.notes = notes;
+        Ok(Some(after))
     }
 
     /// Refits `diag`'s Sim-carried verdict effects on the piloted Sim (module doc) and recomputes
@@ -218,6 +306,13 @@ impl PilotedRefinement<'_> {
         diag.notes.extend(notes);
         Ok(Some(after))
     }
+}
+
+/// The diagnosis' base run (the fast simulator with the base effects) in the re-referenced
+/// frame, simulator output order: what reproduces the piloted replay there.
+fn fast_outputs_modal(r: &PilotedRefinement) -> anyhow::Result<DMatrix<f64>> {
+    let (y, _) = r.predict(&[], &[])?;
+    Ok(y)
 }
 
 /// `f` over `items` on up to `threads` threads, in order.

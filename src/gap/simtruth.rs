@@ -481,7 +481,7 @@ impl SimTruthBed {
             };
             let mut d = diagnose_modal(&self.modal, &data, &self.noise, &opts)?;
             // As `xflex gap` does: the actuator effects refitted with the Sim flying them.
-            crate::gap::refine::PilotedRefinement {
+            let r = crate::gap::refine::PilotedRefinement {
                 vehicle: &self.vehicle,
                 flight,
                 trim: &trim,
@@ -491,8 +491,10 @@ impl SimTruthBed {
                 data: &data,
                 noise_rms: &self.noise,
                 opts: &opts,
+            };
+            if r.refine(&mut d, opts.threads)?.is_none() {
+                r.rescue(&mut d, opts.threads)?;
             }
-            .refine(&mut d, opts.threads)?;
             return Ok(d);
         }
         diagnose_modal(&self.modal, &pert, &self.noise, dopts)
