@@ -1160,6 +1160,42 @@ impl ModalModel {
             .ok_or_else(|| unknown(e, "an output name"))
     }
 
+    /// Peak servo rate of input `j`'s actuator flying the held command `u` (rad/s; the command's
+    /// own peak rate per sample when the actuator has no companion states): the scale a rate
+    /// limit, which acts on the servo output, is drawn against.
+    pub fn servo_peak_rate(&self, j: usize, u: &[f64]) -> f64 {
+        let cmd_rate = u
+            .windows(2)
+            .map(|w| ((w[1] - w[0]) / self.dt_s).abs())
+            .fold(0.0, f64::max);
+        let Some(c) = self.act_coef.get(j).copied().flatten() else {
+            return cmd_rate;
+        };
+        use crate::model::actuator::{Actuator, ActuatorKind, ActuatorSpec};
+        let substeps = ((self.dt_s / 1e-3) - 1e-9).ceil().max(1.0) as usize;
+        let spec = ActuatorSpec {
+            name: String::new(),
+            kind: ActuatorKind::Surface,
+            d: c,
+            min_position: -1e3,
+            max_position: 1e3,
+            rate_limit_per_s: f64::INFINITY,
+            freeplay_width: 0.0,
+            hysteresis_width: 0.0,
+            delay_s: 0.0,
+        };
+        let mut a = Actuator::new(&spec, self.dt_s / substeps as f64);
+        a.reset(u.first().copied().unwrap_or(0.0));
+        let mut peak = 0.0_f64;
+        for &uk in u {
+            for _ in 0..substeps {
+                a.step(uk);
+                peak = peak.max(a.rate().abs());
+            }
+        }
+        peak
+    }
+
     /// The model with each actuator's `(pos, rate, acc)` states as inputs instead of its
     /// command (the actuators' own rows removed), built on first use.
     pub fn forcing_model(&self) -> Result<&ModalModel, EffectError> {

@@ -11,7 +11,7 @@
 //! command the wrong target could fit as well. Here each such verdict effect is refitted with the
 //! Sim flying it ([`super::replay::replay_piloted_with`]): a grid of 7 sizes around the fast
 //! estimate (0.55x to 1.8x of its departure from "no effect") on its own target and, for the
-//! nonlinear kinds, on the runner-up target of the same kind in its selection step, then a
+//! nonlinear kinds, on the two runner-up targets of the same kind in its selection step, then a
 //! parabolic step on the best three; the training cost decides, the held-out figures are then
 //! recomputed with the Sim's prediction ([`super::diagnose::regap`]).
 
@@ -221,15 +221,18 @@ impl PilotedRefinement<'_> {
             if !sim_carries(e.kind) {
                 continue;
             }
-            // Its own target, and for the nonlinear kinds the runner-up of its selection step.
+            // Its own target, and for the nonlinear kinds the two runners-up of its selection
+            // step (with the vehicle's mixer several surfaces move in proportion, and the fast
+            // simulator's ranking among them is not reliable for these kinds).
             let mut starts = vec![e.clone()];
             if matches!(e.kind, EffectKind::Freeplay | EffectKind::RateLimit) {
                 if let Some(step) = diag.steps.get(i) {
-                    if let Some(c) = step
+                    let mut others: Vec<_> = step
                         .iter()
                         .filter(|c| c.effect == e.kind && c.target != e.target)
-                        .max_by(|a, b| a.score.total_cmp(&b.score))
-                    {
+                        .collect();
+                    others.sort_by(|a, b| b.score.total_cmp(&a.score));
+                    for c in others.into_iter().take(2) {
                         starts.push(Effect::new(c.effect, &c.target, c.params.clone()));
                     }
                 }

@@ -548,11 +548,8 @@ impl SimTruthBed {
             }
             EffectKind::RateLimit => {
                 // Below the actuator's own limit (the truth's limit replaces it): a fraction of
-                // the smaller of the command's peak rate and the nominal servo limit.
-                let rmax = col
-                    .windows(2)
-                    .map(|w| ((w[1] - w[0]) * fs).abs())
-                    .fold(0.0, f64::max);
+                // the smaller of the servo's peak rate and its nominal limit.
+                let rmax = self.modal.servo_peak_rate(j, &col);
                 let nominal = self
                     .vehicle
                     .actuators

@@ -449,7 +449,6 @@ pub fn random_effect(
     let pick = |v: &[usize], rng: &mut ChaCha8Rng| v[rng.random_range(0..v.len())];
     let u = |lo: f64, hi: f64, rng: &mut ChaCha8Rng| rng.random_range(lo..hi);
     let sign = |rng: &mut ChaCha8Rng| if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-    let dt = modal.dt_s;
     let p = modal.output_names.len();
     match kind.family() {
         TargetFamily::Input => {
@@ -465,11 +464,8 @@ pub fn random_effect(
                     vec![tau]
                 }
                 EffectKind::RateLimit => {
-                    let rmax = col
-                        .windows(2)
-                        .map(|w| ((w[1] - w[0]) / dt).abs())
-                        .fold(0.0, f64::max);
-                    vec![u(0.3, 0.6, rng) * rmax]
+                    // The limit acts on the servo output: a fraction of its peak rate.
+                    vec![u(0.3, 0.6, rng) * modal.servo_peak_rate(j, &col)]
                 }
                 EffectKind::Freeplay => vec![u(0.3, 1.0, rng) * o.small_amp_rad],
                 EffectKind::ControlEffectiveness => vec![1.0 + sign(rng) * u(0.15, 0.35, rng)],
