@@ -799,10 +799,8 @@ fn screen(ctx: &Ctx, cur: &Current, r: &DMatrix<f64>, opts: &DiagnoseOptions) ->
     for &j in &ctx.excited {
         let name = m.input_names[j].clone();
         let col: Vec<f64> = cur.run.u_eff.column(j).iter().copied().collect();
-        let rmax = col
-            .windows(2)
-            .map(|w| ((w[1] - w[0]) / dt).abs())
-            .fold(0.0, f64::max);
+        // The rate limit acts on the servo output: probe at half its peak rate.
+        let rmax = m.servo_peak_rate(j, &col);
         let rms = (col.iter().map(|v| v * v).sum::<f64>() / col.len() as f64).sqrt();
         let probes: [(EffectKind, f64); 5] = [
             (EffectKind::TransportDelay, 0.03),
@@ -943,11 +941,12 @@ fn fit(ctx: &Ctx, cur: &Current, r: &DMatrix<f64>, c: &Cand) -> Vec<f64> {
             } else {
                 vec![0.0]
             };
-            let rmax = col
-                .windows(2)
-                .map(|w| ((w[1] - w[0]) / dt).abs())
-                .fold(0.0, f64::max)
-                .max(1e-9);
+            let rmax = if c.idx < m.input_names.len() {
+                m.servo_peak_rate(c.idx, &col)
+            } else {
+                0.0
+            }
+            .max(1e-9);
             let (lx, _) = minimize_1d(
                 |l| train_cost(vec![l.exp()]),
                 (0.02 * rmax).ln(),

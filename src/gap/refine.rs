@@ -261,21 +261,30 @@ impl PilotedRefinement<'_> {
                 .min_by(|a, b| a.1.total_cmp(b.1))
                 .expect("trials");
             let mut best = (trials[bi].clone(), bc);
-            // Parabolic step in log-size through the best grid point and its neighbours.
-            let g = bi % GRID.len();
-            if g > 0 && g + 1 < GRID.len() {
-                let (c0, c1, c2) = (costs[bi - 1], costs[bi], costs[bi + 1]);
-                let (x0, x1, x2) = (GRID[g - 1].ln(), GRID[g].ln(), GRID[g + 1].ln());
-                let den = (x0 - x1) * (x0 - x2) * (x1 - x2);
-                let a = (x2 * (c1 - c0) + x1 * (c0 - c2) + x0 * (c2 - c1)) / den;
-                let b = (x2 * x2 * (c0 - c1) + x1 * x1 * (c2 - c0) + x0 * x0 * (c1 - c2)) / den;
-                if a > 0.0 {
-                    let xv = (-b / (2.0 * a)).clamp(x0, x2);
-                    let start = &starts[bi / GRID.len()];
-                    let t = scaled(start, xv.exp());
-                    let c = eval(&t);
-                    if c < best.1 {
-                        best = (t, c);
+            // Parabolic step in log-size through each target's best grid point and its
+            // neighbours (targets with proportional commands can be close: each is refined).
+            for s_i in 0..starts.len() {
+                let off = s_i * GRID.len();
+                let (g, _) = costs[off..off + GRID.len()]
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| a.1.total_cmp(b.1))
+                    .expect("grid");
+                let bi = off + g;
+                if g > 0 && g + 1 < GRID.len() {
+                    let (c0, c1, c2) = (costs[bi - 1], costs[bi], costs[bi + 1]);
+                    let (x0, x1, x2) = (GRID[g - 1].ln(), GRID[g].ln(), GRID[g + 1].ln());
+                    let den = (x0 - x1) * (x0 - x2) * (x1 - x2);
+                    let a = (x2 * (c1 - c0) + x1 * (c0 - c2) + x0 * (c2 - c1)) / den;
+                    let b = (x2 * x2 * (c0 - c1) + x1 * x1 * (c2 - c0) + x0 * x0 * (c1 - c2)) / den;
+                    if a > 0.0 {
+                        let xv = (-b / (2.0 * a)).clamp(x0, x2);
+                        let start = &starts[bi / GRID.len()];
+                        let t = scaled(start, xv.exp());
+                        let c = eval(&t);
+                        if c < best.1 {
+                            best = (t, c);
+                        }
                     }
                 }
             }
