@@ -345,6 +345,29 @@ pub fn sim_carries(kind: super::effects::EffectKind) -> bool {
     )
 }
 
+/// Puts library effect `kind` of size `x` into actuator `a` as the Sim's actuator model has it:
+/// delay added, rate limit and freeplay replaced (the total), bandwidth as the servo poles scaled
+/// (`d0 k^3, d1 k^2, d2 k`). Returns false for a kind the actuator itself does not carry (control
+/// effectiveness: a gain the caller applies to the command).
+pub fn apply_to_actuator(
+    a: &mut crate::model::actuator::ActuatorSpec,
+    kind: super::effects::EffectKind,
+    x: f64,
+) -> bool {
+    use super::effects::EffectKind as K;
+    match kind {
+        K::TransportDelay => a.delay_s += x,
+        K::RateLimit => a.rate_limit_per_s = x,
+        K::Freeplay => a.freeplay_width = x,
+        K::ActuatorBandwidth => {
+            let [d0, d1, d2] = a.d;
+            a.d = [d0 * x * x * x, d1 * x * x, d2 * x];
+        }
+        _ => return false,
+    }
+    true
+}
+
 /// [`replay_piloted`] with actuator-level library effects flown by the Sim itself: delay
 /// (added to the actuator's own), rate limit and freeplay (replacing the actuator's own, so the
 /// parameter is the total, as [`crate::gap::diagnose::DiagnoseOptions::base_effects`] reports
@@ -357,7 +380,6 @@ pub fn replay_piloted_with(
     data: &FlightData,
     effects: &[super::effects::Effect],
 ) -> anyhow::Result<Replay> {
-    use super::effects::EffectKind as K;
     let t = Instant::now();
     let c = data.condition;
     let mut veh = vehicle.clone();
@@ -383,16 +405,8 @@ pub fn replay_piloted_with(
                 })?]
         };
         for ch in chans {
-            let a = &mut veh.actuators[ch];
-            match e.kind {
-                K::TransportDelay => a.delay_s += x,
-                K::RateLimit => a.rate_limit_per_s = x,
-                K::Freeplay => a.freeplay_width = x,
-                K::ActuatorBandwidth => {
-                    let [d0, d1, d2] = a.d;
-                    a.d = [d0 * x * x * x, d1 * x * x, d2 * x];
-                }
-                _ => gain[ch] *= x,
+            if !apply_to_actuator(&mut veh.actuators[ch], e.kind, x) {
+                gain[ch] *= x;
             }
         }
     }

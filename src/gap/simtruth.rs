@@ -60,8 +60,8 @@ use super::bench::{
 use super::diagnose::{diagnose_modal, DiagnoseOptions, Diagnosis};
 use super::effects::{delay, lowpass_foh, resonance, Effect, EffectKind, ModalModel};
 use super::replay::{
-    replay_piloted, rereference_to_piloted, sim_options_at, vehicle_base_effects, ReplayModel,
-    TrimReference,
+    apply_to_actuator, replay_piloted, rereference_to_piloted, sim_options_at,
+    vehicle_base_effects, ReplayModel, TrimReference,
 };
 use super::synth::{design_inputs, heldout_visibility, InputDesign, SynthOptions};
 use super::FlightData;
@@ -297,22 +297,12 @@ impl SimTruthBed {
                 | EffectKind::ActuatorBandwidth
                 | EffectKind::ControlEffectiveness => {
                     for c in chan(&e.target)? {
-                        let a = &mut veh.actuators[c];
-                        match e.kind {
-                            EffectKind::TransportDelay => a.delay_s += x,
-                            EffectKind::RateLimit => a.rate_limit_per_s = x,
-                            EffectKind::Freeplay => a.freeplay_width = x,
-                            EffectKind::ActuatorBandwidth => {
-                                let [d0, d1, d2] = a.d;
-                                a.d = [d0 * x * x * x, d1 * x * x, d2 * x];
-                            }
-                            _ => {
-                                gain[c] *= x;
-                                for list in veh.mixer.iter_mut() {
-                                    for (ch, g) in list.iter_mut() {
-                                        if *ch == c {
-                                            *g *= x;
-                                        }
+                        if !apply_to_actuator(&mut veh.actuators[c], e.kind, x) {
+                            gain[c] *= x;
+                            for list in veh.mixer.iter_mut() {
+                                for (ch, g) in list.iter_mut() {
+                                    if *ch == c {
+                                        *g *= x;
                                     }
                                 }
                             }
