@@ -322,8 +322,16 @@ impl PilotedRefinement<'_> {
 
 /// The diagnosis' base run (the fast simulator with the base effects) in the re-referenced
 /// frame, simulator output order: what reproduces the piloted replay there.
+/// No Sim replay is needed for it: with no effect flown, the prediction is the fast base run.
 fn fast_outputs_modal(r: &PilotedRefinement) -> anyhow::Result<DMatrix<f64>> {
-    let (y, _) = r.predict(&[], &[])?;
+    let fast_base = fast_outputs(r.modal, &r.opts.base_effects, r.pert)?;
+    let n = r.pert.n_samples();
+    let mut y = DMatrix::from_element(n, r.modal.output_names.len(), f64::NAN);
+    for (i, name) in r.modal.output_names.iter().enumerate() {
+        if let Some(c) = r.pert.output_index(name) {
+            y.set_column(i, &fast_base.column(c));
+        }
+    }
     Ok(y)
 }
 
