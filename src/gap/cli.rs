@@ -200,40 +200,37 @@ pub fn run_diagnosis(
 ) -> anyhow::Result<Option<DiagnosisSummary>> {
     use crate::gap::diagnose::{diagnose_modal, DiagnoseOptions};
     use crate::gap::effects::ModalModel;
-    use crate::gap::replay::{fast_outputs, rereference_to_piloted};
+    use crate::gap::replay::fast_outputs;
     let modal = ModalModel::new(base, flight.dt_s())?;
-    let (data, opts) = match &piloted {
-        Some(p) => (
-            rereference_to_piloted(flight, p.outputs, &modal, &p.base_effects)?,
-            DiagnoseOptions {
+    let (d, refined_after, fast_base, refine_s) = match &piloted {
+        Some(p) => {
+            let opts = DiagnoseOptions {
                 base_effects: p.base_effects.clone(),
                 ..DiagnoseOptions::default()
-            },
-        ),
-        None => (flight.clone(), DiagnoseOptions::default()),
-    };
-    let mut d = diagnose_modal(&modal, &data, noise_rms, &opts)?;
-    // Against the piloted replay, the verdict's actuator effects are refitted with the Sim
-    // flying them (the fast simulator only approximates their signature there).
-    let refined_after = match &piloted {
-        Some(p) => {
-            let r = crate::gap::refine::PilotedRefinement {
+            };
+            let out = crate::gap::refine::diagnose_piloted(&crate::gap::refine::PilotedInputs {
                 vehicle: p.vehicle,
                 flight: p.flight,
                 trim: p.trim,
                 pert: flight,
                 piloted_pert: p.outputs,
                 modal: &modal,
-                data: &data,
                 noise_rms,
                 opts: &opts,
-            };
-            match r.refine(&mut d, opts.threads)? {
-                Some(a) => Some(a),
-                None => r.rescue(&mut d, opts.threads)?,
-            }
+            })?;
+            (
+                out.diagnosis,
+                out.refined_after,
+                Some(out.fast_base),
+                out.refine_s,
+            )
         }
-        None => None,
+        None => (
+            diagnose_modal(&modal, flight, noise_rms, &DiagnoseOptions::default())?,
+            None,
+            None,
+            0.0,
+        ),
     };
     let verdict = d
         .verdict
@@ -275,13 +272,12 @@ pub fn run_diagnosis(
     } else if let Some(a) = refined_after {
         Some(a)
     } else {
-        Some(match &piloted {
-            Some(p) => {
+        Some(match (&piloted, &fast_base) {
+            (Some(p), Some(without)) => {
                 let with = fast_outputs(&modal, &d.model_effects, flight)?;
-                let without = fast_outputs(&modal, &p.base_effects, flight)?;
                 p.outputs + (with - without)
             }
-            None => fast_outputs(&modal, &d.verdict, flight)?,
+            _ => fast_outputs(&modal, &d.verdict, flight)?,
         })
     };
     Ok(Some(DiagnosisSummary {
@@ -289,6 +285,7 @@ pub fn run_diagnosis(
         ranking,
         after_outputs,
         notes,
+        refine_s,
     }))
 }
 
@@ -540,6 +537,7 @@ pub fn analyze(args: &GapArgs) -> anyhow::Result<(GapReport, Vec<FlightResult>)>
         let mut diagnosis_notes = Vec::new();
         let (verdict, ranking, after) = match diag {
             Some(d) => {
+                times.refine_s += d.refine_s;
                 diagnosis_notes.extend(d.notes);
                 (d.verdict, d.ranking, d.after_outputs)
             }

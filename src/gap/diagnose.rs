@@ -278,6 +278,15 @@ struct Ctx<'a> {
     max_lag: usize,
 }
 
+/// Largest surface-position forcing of a column's base rate limit or freeplay, as a fraction of
+/// its command (RMS), for which a bandwidth or gain candidate on that column still takes the LTI
+/// shortcut ([`lti_input_delta`]; a delay takes it exactly, see there). The vehicle's own 0.05
+/// deg flap freeplay on a 120 s `xflex run` doublet flight measured 8.5-10.7 % of the commands;
+/// an injected +0.5 deg freeplay 94 %. The shortcut leaves out the filter's change of the
+/// forcing, of the order of this fraction times the delta; the candidates that take it on the
+/// piloted path are refitted on the piloted Sim afterwards ([`super::refine`]).
+const NEAR_LTI_FORCING_FRACTION: f64 = 0.15;
+
 /// The current model: base plus selected effects, simulated.
 struct Current {
     /// Every effect of the current model: the base effects (possibly replaced) and the selected.
@@ -292,6 +301,10 @@ struct Current {
     /// bandwidth, gain) changes the outputs by `F(Y_j) - Y_j` (LTI systems commute), so its
     /// candidates need no re-simulation.
     per_input: Vec<Option<DMatrix<f64>>>,
+    /// Response to each column's actuator-nonlinearity forcing alone (built on first use):
+    /// with [`Current::per_input`], the whole response of a nearly LTI column, which a delay
+    /// ahead of its actuator shifts as a whole (the chain is time-invariant from rest).
+    per_input_forcing: Vec<std::sync::OnceLock<Option<DMatrix<f64>>>>,
 }
 
 impl Current {
@@ -312,12 +325,16 @@ impl Current {
                 Some(modal.simulate_input(j, &col))
             }
         });
+        let per_input_forcing = (0..run.u_eff.ncols())
+            .map(|_| std::sync::OnceLock::new())
+            .collect();
         Ok(Self {
             effects,
             base,
             modal,
             run,
             per_input,
+            per_input_forcing,
         })
     }
 
@@ -344,13 +361,60 @@ impl Current {
             .any(|e| e.kind == kind && e.target == target)
     }
 
-    /// Whether the input effects already on column `j` are all linear time-invariant (no rate
-    /// limit or freeplay), so a delay added before them commutes with them.
+    /// The response to column `j`'s actuator-nonlinearity forcing alone (`None`: none).
+    fn forcing_response(&self, j: usize) -> Option<&DMatrix<f64>> {
+        self.per_input_forcing[j]
+            .get_or_init(|| {
+                let w = self.run.act_w.as_ref()?;
+                let c0 = self.modal.forcing_column(j)?;
+                let cols = w.columns(c0, 3);
+                if cols.iter().all(|v| *v == 0.0) {
+                    return None;
+                }
+                let mut wj = DMatrix::zeros(w.nrows(), w.ncols());
+                wj.columns_mut(c0, 3).copy_from(&cols);
+                Some(self.modal.forcing_model().ok()?.simulate_linear(&wj))
+            })
+            .as_ref()
+    }
+
+    /// Whether the input effects already on column `j` are linear time-invariant (no rate
+    /// limit or freeplay), or nearly so, so a delay added before them commutes with them. Nearly:
+    /// the column's only nonlinearities are the base model's own and the surface-position
+    /// forcing they produce is at most [`NEAR_LTI_FORCING_FRACTION`] of the command (RMS); the
+    /// filter's change of that forcing is then of second order (the forcing's size times the
+    /// filter's change) and is left out.
     fn input_chain_is_lti(&self, j: usize) -> bool {
-        !self.effects.iter().any(|e| {
-            matches!(e.kind, EffectKind::RateLimit | EffectKind::Freeplay)
+        let mut base_only = true;
+        let mut any = false;
+        for e in &self.effects {
+            if matches!(e.kind, EffectKind::RateLimit | EffectKind::Freeplay)
                 && self.modal.input_target(e).ok() == Some(j)
-        })
+            {
+                any = true;
+                base_only &= self.base.contains(e);
+            }
+        }
+        if !any {
+            return true;
+        }
+        if !base_only {
+            return false;
+        }
+        let (Some(w), Some(c0)) = (self.run.act_w.as_ref(), self.modal.forcing_column(j)) else {
+            return false;
+        };
+        let rms = |v: &mut dyn Iterator<Item = f64>| {
+            let (mut s, mut n) = (0.0, 0usize);
+            for x in v {
+                s += x * x;
+                n += 1;
+            }
+            (s / n.max(1) as f64).sqrt()
+        };
+        let forcing = rms(&mut w.column(c0).iter().copied());
+        let command = rms(&mut self.run.u_eff.column(j).iter().copied());
+        command > 0.0 && forcing <= NEAR_LTI_FORCING_FRACTION * command
     }
 }
 
@@ -378,7 +442,11 @@ fn lti_input_delta(ctx: &Ctx, cur: &Current, e: &Effect) -> Option<DMatrix<f64>>
         let Some(yj) = cur.per_input[j].as_ref() else {
             continue;
         };
-        if ctx.u[(0, j)] != 0.0 || cur.run.u_eff[(0, j)] != 0.0 {
+        // At rest: a first sample within round-off of zero (a recorded command minus its trim
+        // leaves ~1e-18) starts the column as zero would, to that round-off.
+        let col_max = cur.run.u_eff.column(j).amax().max(ctx.u.column(j).amax());
+        let at_rest = |v: f64| v.abs() <= 1e-12 * col_max;
+        if !at_rest(ctx.u[(0, j)]) || !at_rest(cur.run.u_eff[(0, j)]) {
             return None;
         }
         // A rate limit or freeplay on the column acts on the filtered command: no shortcut.
@@ -388,6 +456,12 @@ fn lti_input_delta(ctx: &Ctx, cur: &Current, e: &Effect) -> Option<DMatrix<f64>>
         match y_sum.as_mut() {
             Some(s) => *s += yj,
             None => y_sum = Some(yj.clone()),
+        }
+        // A delay ahead of the actuator shifts its nonlinearity's forcing too.
+        if e.kind == EffectKind::TransportDelay {
+            if let (Some(f), Some(s)) = (cur.forcing_response(j), y_sum.as_mut()) {
+                *s += f;
+            }
         }
     }
     let n = ctx.u.nrows();

@@ -1196,6 +1196,12 @@ impl ModalModel {
         peak
     }
 
+    /// The first of input `j`'s three forcing columns `(pos, rate, acc)` in
+    /// [`ModalModel::actuator_forcing`]'s matrix (`None`: no actuator states for it).
+    pub fn forcing_column(&self, j: usize) -> Option<usize> {
+        self.forcing_col.get(j).copied().flatten()
+    }
+
     /// The model with each actuator's `(pos, rate, acc)` states as inputs instead of its
     /// command (the actuators' own rows removed), built on first use.
     pub fn forcing_model(&self) -> Result<&ModalModel, EffectError> {

@@ -9,19 +9,23 @@
 //! the aircraft, and the later manoeuvres fly from another state), so the right effect was named
 //! but the held-out shrink stopped at 0.62, and on a neighbouring surface with a proportional
 //! command the wrong target could fit as well. Here each such verdict effect is refitted with the
-//! Sim flying it ([`super::replay::replay_piloted_with`]): a grid of 7 sizes around the fast
-//! estimate (0.55x to 1.8x of its departure from "no effect") on its own target and, for the
-//! nonlinear kinds, on the two runner-up targets of the same kind in its selection step, then a
-//! parabolic step on the best three; the training cost decides, the held-out figures are then
-//! recomputed with the Sim's prediction ([`super::diagnose::regap`]).
+//! Sim flying it ([`super::replay::replay_piloted_with`]): the fast estimate is flown on its own
+//! target and, for the nonlinear kinds, on the two runner-up targets of the same kind in its
+//! selection step; the two best targets then get a line search in log-size (steps of x1.35 about
+//! the fast estimate, widened while the minimum sits at an edge, then a parabolic step); the
+//! training cost decides, and the held-out figures are recomputed with the Sim's prediction
+//! ([`super::diagnose::regap`]). The Sim replays of each round run in parallel, and the best
+//! trial's prediction is kept (no replay is flown twice).
 
 use nalgebra::DMatrix;
 
 use super::diagnose::{
-    heldout_cost, regap, training_cost, with_effect, DiagnoseOptions, Diagnosis,
+    diagnose_modal, heldout_cost, regap, training_cost, with_effect, DiagnoseOptions, Diagnosis,
 };
 use super::effects::{Effect, EffectKind, ModalModel};
-use super::replay::{fast_outputs, replay_piloted_with, sim_carries, TrimReference};
+use super::replay::{
+    fast_outputs, replay_piloted_with, rereference_to_piloted, sim_carries, TrimReference,
+};
 use super::FlightData;
 use crate::config::vehicle::VehicleConfig;
 
@@ -39,6 +43,8 @@ pub struct PilotedRefinement<'a> {
     pub piloted_pert: &'a DMatrix<f64>,
     /// The diagnosis' fast simulator.
     pub modal: &'a ModalModel,
+    /// The fast simulator's base run (the base effects) on `pert`, flight column order.
+    pub fast_base: &'a DMatrix<f64>,
     /// The re-referenced flight the diagnosis ran on.
     pub data: &'a FlightData,
     /// Noise RMS per output column of `data`.
@@ -47,8 +53,83 @@ pub struct PilotedRefinement<'a> {
     pub opts: &'a DiagnoseOptions,
 }
 
-/// Size factors of the grid (applied to the departure from "no effect").
-const GRID: [f64; 7] = [0.55, 0.7, 0.85, 1.0, 1.2, 1.45, 1.8];
+/// What [`diagnose_piloted`] needs: a flight, its trim and the nominal piloted replay.
+pub struct PilotedInputs<'a> {
+    /// The vehicle the piloted replay flies.
+    pub vehicle: &'a VehicleConfig,
+    /// The flight (absolute values).
+    pub flight: &'a FlightData,
+    /// The trim the perturbations are about.
+    pub trim: &'a TrimReference,
+    /// The flight as perturbations about `trim`.
+    pub pert: &'a FlightData,
+    /// The nominal piloted replay as perturbations (flight column order).
+    pub piloted_pert: &'a DMatrix<f64>,
+    /// The fast simulator.
+    pub modal: &'a ModalModel,
+    /// Noise RMS per output column of `pert`.
+    pub noise_rms: &'a [f64],
+    /// The diagnosis' options; `base_effects` the vehicle's own
+    /// ([`super::replay::vehicle_base_effects`]).
+    pub opts: &'a DiagnoseOptions,
+}
+
+/// A diagnosis against the piloted replay and what the report needs from it.
+pub struct PilotedDiagnosis {
+    /// The diagnosis (verdict refined on the Sim).
+    pub diagnosis: Diagnosis,
+    /// The model's perturbation outputs with the refined verdict (flight column order), when
+    /// the refinement or the rescue flew it.
+    pub refined_after: Option<DMatrix<f64>>,
+    /// The fast simulator's base run on the perturbation flight (flight column order).
+    pub fast_base: DMatrix<f64>,
+    /// Wall time of the refinement and rescue on the Sim, s.
+    pub refine_s: f64,
+}
+
+/// The diagnosis of a flight against its piloted replay, as `xflex gap` and the Sim-truth
+/// benchmark run it: the flight re-referenced to the replay
+/// ([`super::replay::rereference_to_piloted`]), the fast selection with the vehicle's own
+/// actuator effects as base, then the verdict's Sim-carried effects refitted on the Sim
+/// ([`PilotedRefinement::refine`]) or, when nothing was named, the rescue
+/// ([`PilotedRefinement::rescue`]).
+pub fn diagnose_piloted(inp: &PilotedInputs) -> anyhow::Result<PilotedDiagnosis> {
+    let fast_base = fast_outputs(inp.modal, &inp.opts.base_effects, inp.pert)?;
+    let data = rereference_to_piloted(inp.pert, inp.piloted_pert, &fast_base);
+    let mut diagnosis = diagnose_modal(inp.modal, &data, inp.noise_rms, inp.opts)?;
+    let t = std::time::Instant::now();
+    let r = PilotedRefinement {
+        vehicle: inp.vehicle,
+        flight: inp.flight,
+        trim: inp.trim,
+        pert: inp.pert,
+        piloted_pert: inp.piloted_pert,
+        modal: inp.modal,
+        fast_base: &fast_base,
+        data: &data,
+        noise_rms: inp.noise_rms,
+        opts: inp.opts,
+    };
+    let threads = inp.opts.threads;
+    let refined_after = match r.refine(&mut diagnosis, threads)? {
+        Some(a) => Some(a),
+        None => r.rescue(&mut diagnosis, threads)?,
+    };
+    let refine_s = t.elapsed().as_secs_f64();
+    Ok(PilotedDiagnosis {
+        diagnosis,
+        refined_after,
+        fast_base,
+        refine_s,
+    })
+}
+
+/// Log-size step of the line search (x1.35 per step).
+const STEP_LN: f64 = 0.3;
+/// Widest departure of the line search from the fast estimate, in steps (x0.41 to x2.46).
+const MAX_STEPS: f64 = 3.0;
+/// Targets of one kind given the line search (the rest are flown at the fast estimate only).
+const SEARCHED_TARGETS: usize = 2;
 
 fn scaled(e: &Effect, f: f64) -> Effect {
     let x = e.main_param();
@@ -59,15 +140,23 @@ fn scaled(e: &Effect, f: f64) -> Effect {
     Effect::new(e.kind, &e.target, vec![v])
 }
 
+/// A prediction in the re-referenced frame (simulator output order) and as the flight's
+/// perturbation outputs (flight column order): [`PilotedRefinement::predict`].
+type Prediction = (DMatrix<f64>, DMatrix<f64>);
+
+/// One flown trial: a start (target), its log-size factor, its training cost and prediction.
+struct Trial {
+    start: usize,
+    log_factor: f64,
+    cost: f64,
+    prediction: Option<Prediction>,
+}
+
 impl PilotedRefinement<'_> {
     /// The model's prediction with the Sim flying `act` and the fast simulator adding the rest
     /// of `verdict`: in the re-referenced frame (simulator output order), and as perturbation
     /// outputs of the flight (its column order, for the report's "after").
-    fn predict(
-        &self,
-        act: &[Effect],
-        verdict: &[Effect],
-    ) -> anyhow::Result<(DMatrix<f64>, DMatrix<f64>)> {
+    fn predict(&self, act: &[Effect], verdict: &[Effect]) -> anyhow::Result<Prediction> {
         let rp = replay_piloted_with(self.vehicle, self.flight, act)?;
         let rp = self.trim.output_perturbation(self.flight, &rp.outputs);
         let base = &self.opts.base_effects;
@@ -75,7 +164,6 @@ impl PilotedRefinement<'_> {
             list.iter()
                 .fold(base.clone(), |acc, e| with_effect(&acc, e))
         };
-        let fast_base = fast_outputs(self.modal, base, self.pert)?;
         let others: Vec<Effect> = verdict
             .iter()
             .filter(|e| !sim_carries(e.kind))
@@ -100,7 +188,7 @@ impl PilotedRefinement<'_> {
                 continue;
             };
             for k in 0..n {
-                let mut v = fast_base[(k, c)] + rp[(k, c)] - self.piloted_pert[(k, c)];
+                let mut v = self.fast_base[(k, c)] + rp[(k, c)] - self.piloted_pert[(k, c)];
                 if let Some(d) = &other_delta {
                     v += d[(k, c)];
                 }
@@ -110,10 +198,17 @@ impl PilotedRefinement<'_> {
         Ok((y, after))
     }
 
-    fn cost(&self, act: &[Effect], verdict: &[Effect]) -> f64 {
-        self.predict(act, verdict)
-            .and_then(|(y, _)| training_cost(self.modal, self.data, self.noise_rms, self.opts, &y))
-            .unwrap_or(f64::INFINITY)
+    /// Training cost and prediction of flying `act` (the rest of `verdict` by the fast
+    /// simulator); an infinite cost when the replay fails.
+    fn flown(&self, act: &[Effect], verdict: &[Effect]) -> (f64, Option<Prediction>) {
+        match self.predict(act, verdict) {
+            Ok(pred) => {
+                let c = training_cost(self.modal, self.data, self.noise_rms, self.opts, &pred.0)
+                    .unwrap_or(f64::INFINITY);
+                (c, Some(pred))
+            }
+            Err(_) => (f64::INFINITY, None),
+        }
     }
 
     /// When the fast selection named nothing although a significant gap remains, the first
@@ -142,30 +237,27 @@ impl PilotedRefinement<'_> {
             .filter(|c| sim_carries(c.effect) && c.p_value < level && c.score > 0.0)
             .collect();
         cands.sort_by(|a, b| b.score.total_cmp(&a.score));
-        let mut best: Option<(Diagnosis, DMatrix<f64>, f64)> = None;
+        let mut best: Option<(Diagnosis, DMatrix<f64>, DMatrix<f64>, f64)> = None;
         for c in cands.into_iter().take(3) {
             let mut trial = diag.clone();
             trial.verdict = vec![Effect::new(c.effect, &c.target, c.params.clone())];
             trial.notes.clear();
-            let Some(after) = self.refine(&mut trial, threads)? else {
+            let Some((after, y)) = self.refine_with_prediction(&mut trial, threads)? else {
                 continue;
             };
-            let act: Vec<Effect> = trial.verdict.clone();
-            let (y, _) = self.predict(&act, &act)?;
             let j = training_cost(self.modal, self.data, self.noise_rms, self.opts, &y)?;
-            if best.as_ref().is_none_or(|b| j < b.2) {
-                best = Some((trial, after, j));
+            if best.as_ref().is_none_or(|b| j < b.3) {
+                best = Some((trial, after, y, j));
             }
         }
-        let Some((trial, after, _)) = best else {
+        let Some((trial, after, y, _)) = best else {
             return Ok(None);
         };
-        // Held-out: the Sim-flown candidate must close enough of the excess.
-        let base_y = fast_outputs_modal(self)?;
+        // Held-out: the Sim-flown candidate must close enough of the excess. With no effect
+        // flown the prediction is the fast base run itself.
+        let base_y = self.fast_base_in_simulator_order();
         let (j_base, n_ho) =
             heldout_cost(self.modal, self.data, self.noise_rms, self.opts, &base_y)?;
-        let act = trial.verdict.clone();
-        let (y, _) = self.predict(&act, &act)?;
         let (j_after, _) = heldout_cost(self.modal, self.data, self.noise_rms, self.opts, &y)?;
         let excess = (j_base - n_ho).max(0.0);
         let closes = if excess > 0.0 {
@@ -211,11 +303,24 @@ impl PilotedRefinement<'_> {
         diag: &mut Diagnosis,
         threads: usize,
     ) -> anyhow::Result<Option<DMatrix<f64>>> {
+        Ok(self
+            .refine_with_prediction(diag, threads)?
+            .map(|(after, _)| after))
+    }
+
+    /// [`PilotedRefinement::refine`], also returning the refined prediction in the
+    /// re-referenced frame (simulator output order).
+    fn refine_with_prediction(
+        &self,
+        diag: &mut Diagnosis,
+        threads: usize,
+    ) -> anyhow::Result<Option<Prediction>> {
         let mut notes = Vec::new();
         if !diag.verdict.iter().any(|e| sim_carries(e.kind)) {
             return Ok(None);
         }
         let mut verdict = diag.verdict.clone();
+        let mut last: Option<Prediction> = None;
         for i in 0..verdict.len() {
             let e = verdict[i].clone();
             if !sim_carries(e.kind) {
@@ -243,71 +348,120 @@ impl PilotedRefinement<'_> {
                 .filter(|(k, x)| *k != i && sim_carries(x.kind))
                 .map(|(_, x)| x.clone())
                 .collect();
-            let trials: Vec<Effect> = starts
-                .iter()
-                .flat_map(|s| GRID.iter().map(move |&f| scaled(s, f)))
-                .collect();
-            let eval = |t: &Effect| -> f64 {
+            let trial_effect = |s: usize, lf: f64| scaled(&starts[s], lf.exp());
+            let fly = |(s, lf): &(usize, f64)| -> Trial {
+                let t = trial_effect(*s, *lf);
                 let mut act = act_without.clone();
                 act.push(t.clone());
                 let mut v = verdict.clone();
-                v[i] = t.clone();
-                self.cost(&act, &v)
+                v[i] = t;
+                let (cost, prediction) = self.flown(&act, &v);
+                Trial {
+                    start: *s,
+                    log_factor: *lf,
+                    cost,
+                    prediction,
+                }
             };
-            let costs = par_costs(&trials, threads, &eval);
-            let (bi, &bc) = costs
-                .iter()
-                .enumerate()
-                .min_by(|a, b| a.1.total_cmp(b.1))
-                .expect("trials");
-            let mut best = (trials[bi].clone(), bc);
-            // Parabolic step in log-size through each target's best grid point and its
-            // neighbours (targets with proportional commands can be close: each is refined).
-            for s_i in 0..starts.len() {
-                let off = s_i * GRID.len();
-                let (g, _) = costs[off..off + GRID.len()]
+            let mut trials: Vec<Trial> = Vec::new();
+            let run_round = |jobs: Vec<(usize, f64)>, trials: &mut Vec<Trial>| {
+                let done = par_map(&jobs, threads, &fly);
+                // Keep only the best prediction (memory: one n x p pair per kept trial).
+                trials.extend(done);
+                let best = trials
                     .iter()
                     .enumerate()
-                    .min_by(|a, b| a.1.total_cmp(b.1))
-                    .expect("grid");
-                let bi = off + g;
-                if g > 0 && g + 1 < GRID.len() {
-                    let (c0, c1, c2) = (costs[bi - 1], costs[bi], costs[bi + 1]);
-                    let (x0, x1, x2) = (GRID[g - 1].ln(), GRID[g].ln(), GRID[g + 1].ln());
-                    let den = (x0 - x1) * (x0 - x2) * (x1 - x2);
-                    let a = (x2 * (c1 - c0) + x1 * (c0 - c2) + x0 * (c2 - c1)) / den;
-                    let b = (x2 * x2 * (c0 - c1) + x1 * x1 * (c2 - c0) + x0 * x0 * (c1 - c2)) / den;
-                    if a > 0.0 {
-                        let xv = (-b / (2.0 * a)).clamp(x0, x2);
-                        let start = &starts[bi / GRID.len()];
-                        let t = scaled(start, xv.exp());
-                        let c = eval(&t);
-                        if c < best.1 {
-                            best = (t, c);
-                        }
+                    .min_by(|a, b| a.1.cost.total_cmp(&b.1.cost))
+                    .map(|(k, _)| k);
+                for (k, t) in trials.iter_mut().enumerate() {
+                    if Some(k) != best {
+                        t.prediction = None;
+                    }
+                }
+            };
+            // Round 1: every start at the fast estimate.
+            run_round((0..starts.len()).map(|s| (s, 0.0)).collect(), &mut trials);
+            let fast_cost = trials[0].cost;
+            let mut order: Vec<usize> = (0..starts.len()).collect();
+            order.sort_by(|&a, &b| trials[a].cost.total_cmp(&trials[b].cost));
+            order.truncate(SEARCHED_TARGETS);
+            // Round 2: one step either side on the searched targets; then widen while a
+            // target's minimum is at the edge of what was flown.
+            run_round(
+                order
+                    .iter()
+                    .flat_map(|&s| [(s, -STEP_LN), (s, STEP_LN)])
+                    .collect(),
+                &mut trials,
+            );
+            loop {
+                let mut jobs = Vec::new();
+                for &s in &order {
+                    let pts = points_of(&trials, s);
+                    let (k, _) = argmin(&pts);
+                    let (lo, hi) = (pts[0].0, pts[pts.len() - 1].0);
+                    if k == 0 && lo > -MAX_STEPS * STEP_LN + 1e-9 {
+                        jobs.push((s, lo - STEP_LN));
+                    } else if k + 1 == pts.len() && hi < MAX_STEPS * STEP_LN - 1e-9 {
+                        jobs.push((s, hi + STEP_LN));
+                    }
+                }
+                if jobs.is_empty() {
+                    break;
+                }
+                run_round(jobs, &mut trials);
+            }
+            // Parabolic step in log-size through each searched target's best point and its
+            // neighbours.
+            let mut jobs = Vec::new();
+            for &s in &order {
+                let pts = points_of(&trials, s);
+                let (k, _) = argmin(&pts);
+                if k == 0 || k + 1 == pts.len() {
+                    continue;
+                }
+                if let Some(xv) = parabola_vertex(pts[k - 1], pts[k], pts[k + 1]) {
+                    if pts.iter().all(|p| (p.0 - xv).abs() > 0.02) {
+                        jobs.push((s, xv));
                     }
                 }
             }
-            let fast_cost = costs[GRID.iter().position(|&f| f == 1.0).expect("1.0 in grid")];
+            if !jobs.is_empty() {
+                run_round(jobs, &mut trials);
+            }
+            let n_flown = trials.len();
+            let best = trials
+                .iter_mut()
+                .min_by(|a, b| a.cost.total_cmp(&b.cost))
+                .expect("trials");
+            let best_effect = trial_effect(best.start, best.log_factor);
             notes.push(format!(
                 "refined on the piloted Sim: {} on `{}` {:?} -> `{}` {:?} (training cost {:.1} \
-                 with the fast estimate flown by the Sim, {:.1} refined)",
+                 with the fast estimate flown by the Sim, {:.1} refined; {} Sim replays)",
                 e.kind.name(),
                 e.target,
                 e.params,
-                best.0.target,
-                best.0.params,
+                best_effect.target,
+                best_effect.params,
                 fast_cost,
-                best.1
+                best.cost,
+                n_flown
             ));
-            verdict[i] = best.0;
+            last = best.prediction.take();
+            verdict[i] = best_effect;
         }
-        let act: Vec<Effect> = verdict
-            .iter()
-            .filter(|e| sim_carries(e.kind))
-            .cloned()
-            .collect();
-        let (y, after) = self.predict(&act, &verdict)?;
+        // The last refined effect's best trial flew the whole refined verdict.
+        let (y, after) = match last {
+            Some(p) => p,
+            None => {
+                let act: Vec<Effect> = verdict
+                    .iter()
+                    .filter(|e| sim_carries(e.kind))
+                    .cloned()
+                    .collect();
+                self.predict(&act, &verdict)?
+            }
+        };
         diag.model_effects = verdict
             .iter()
             .fold(self.opts.base_effects.clone(), |acc, e| {
@@ -316,29 +470,60 @@ impl PilotedRefinement<'_> {
         diag.verdict = verdict;
         regap(self.modal, self.data, self.noise_rms, self.opts, &y, diag)?;
         diag.notes.extend(notes);
-        Ok(Some(after))
+        Ok(Some((after, y)))
+    }
+
+    /// The fast base run in the re-referenced frame (simulator output order): what reproduces
+    /// the piloted replay there (the prediction with no effect flown).
+    fn fast_base_in_simulator_order(&self) -> DMatrix<f64> {
+        let n = self.pert.n_samples();
+        let mut y = DMatrix::from_element(n, self.modal.output_names.len(), f64::NAN);
+        for (i, name) in self.modal.output_names.iter().enumerate() {
+            if let Some(c) = self.pert.output_index(name) {
+                y.set_column(i, &self.fast_base.column(c));
+            }
+        }
+        y
     }
 }
 
-/// The diagnosis' base run (the fast simulator with the base effects) in the re-referenced
-/// frame, simulator output order: what reproduces the piloted replay there.
-/// No Sim replay is needed for it: with no effect flown, the prediction is the fast base run.
-fn fast_outputs_modal(r: &PilotedRefinement) -> anyhow::Result<DMatrix<f64>> {
-    let fast_base = fast_outputs(r.modal, &r.opts.base_effects, r.pert)?;
-    let n = r.pert.n_samples();
-    let mut y = DMatrix::from_element(n, r.modal.output_names.len(), f64::NAN);
-    for (i, name) in r.modal.output_names.iter().enumerate() {
-        if let Some(c) = r.pert.output_index(name) {
-            y.set_column(i, &fast_base.column(c));
-        }
+/// `(log factor, cost)` of the trials of start `s`, by log factor.
+fn points_of(trials: &[Trial], s: usize) -> Vec<(f64, f64)> {
+    let mut p: Vec<(f64, f64)> = trials
+        .iter()
+        .filter(|t| t.start == s)
+        .map(|t| (t.log_factor, t.cost))
+        .collect();
+    p.sort_by(|a, b| a.0.total_cmp(&b.0));
+    p
+}
+
+fn argmin(pts: &[(f64, f64)]) -> (usize, f64) {
+    pts.iter()
+        .enumerate()
+        .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
+        .map(|(k, p)| (k, p.1))
+        .expect("points")
+}
+
+/// Vertex of the parabola through three points (unequally spaced allowed), clamped to their
+/// span; `None` when it opens downward.
+fn parabola_vertex(p0: (f64, f64), p1: (f64, f64), p2: (f64, f64)) -> Option<f64> {
+    let ((x0, c0), (x1, c1), (x2, c2)) = (p0, p1, p2);
+    let den = (x0 - x1) * (x0 - x2) * (x1 - x2);
+    if den == 0.0 {
+        return None;
     }
-    Ok(y)
+    let a = (x2 * (c1 - c0) + x1 * (c0 - c2) + x0 * (c2 - c1)) / den;
+    let b = (x2 * x2 * (c0 - c1) + x1 * x1 * (c2 - c0) + x0 * x0 * (c1 - c2)) / den;
+    (a > 0.0 && a.is_finite()).then(|| (-b / (2.0 * a)).clamp(x0, x2))
 }
 
 /// `f` over `items` on up to `threads` threads, in order.
-fn par_costs<T: Sync>(items: &[T], threads: usize, f: &(dyn Fn(&T) -> f64 + Sync)) -> Vec<f64> {
+fn par_map<T: Sync, R: Send>(items: &[T], threads: usize, f: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let out = std::sync::Mutex::new(vec![f64::INFINITY; items.len()]);
+    let out: std::sync::Mutex<Vec<Option<R>>> =
+        std::sync::Mutex::new((0..items.len()).map(|_| None).collect());
     std::thread::scope(|s| {
         for _ in 0..threads.max(1).min(items.len()) {
             s.spawn(|| loop {
@@ -346,10 +531,29 @@ fn par_costs<T: Sync>(items: &[T], threads: usize, f: &(dyn Fn(&T) -> f64 + Sync
                 if i >= items.len() {
                     break;
                 }
-                let c = f(&items[i]);
-                out.lock().expect("costs")[i] = c;
+                let r = f(&items[i]);
+                out.lock().expect("results")[i] = Some(r);
             });
         }
     });
-    out.into_inner().expect("costs")
+    out.into_inner()
+        .expect("results")
+        .into_iter()
+        .map(|r| r.expect("every item run"))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parabola_vertex;
+
+    #[test]
+    fn the_parabolic_step_finds_a_quadratic_minimum_from_uneven_points() {
+        // (x - 0.2)^2 + 3 through uneven points: the vertex is exact for a quadratic.
+        let c = |x: f64| (x - 0.2) * (x - 0.2) + 3.0;
+        let v = parabola_vertex((-0.3, c(-0.3)), (0.0, c(0.0)), (0.6, c(0.6))).expect("opens up");
+        assert!((v - 0.2).abs() < 1e-12, "vertex {v}");
+        // Opening downward: no step.
+        assert!(parabola_vertex((0.0, 0.0), (1.0, 1.0), (2.0, 0.0)).is_none());
+    }
 }

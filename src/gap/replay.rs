@@ -710,19 +710,19 @@ pub fn fast_outputs(
     Ok(out)
 }
 
-/// A perturbation flight re-referenced to the piloted replay, for a diagnosis with the fast
-/// simulator `modal` and `base_effects`: its outputs are `flight - (piloted - fast base run)`, so
-/// the diagnosis' own base run reproduces the piloted replay exactly and every candidate's
-/// signature (a linear prediction) is judged against the residual from the nonlinear Sim.
-/// `pert` is the flight as perturbations about the trim, `piloted_pert` the piloted replay's
-/// outputs as perturbations about the same trim (flight column order).
+/// A perturbation flight re-referenced to the piloted replay, for a diagnosis whose fast
+/// simulator's base run on it is `fast_base` ([`fast_outputs`] with the base effects): its
+/// outputs are `flight - (piloted - fast base run)`, so the diagnosis' own base run reproduces
+/// the piloted replay exactly and every candidate's signature (a linear prediction) is judged
+/// against the residual from the nonlinear Sim. `pert` is the flight as perturbations about the
+/// trim, `piloted_pert` the piloted replay's outputs as perturbations about the same trim;
+/// matrices in flight column order.
 pub fn rereference_to_piloted(
     pert: &FlightData,
     piloted_pert: &DMatrix<f64>,
-    modal: &super::effects::ModalModel,
-    base_effects: &[super::effects::Effect],
-) -> anyhow::Result<FlightData> {
-    let lin = fast_outputs(modal, base_effects, pert)?;
+    fast_base: &DMatrix<f64>,
+) -> FlightData {
+    let lin = fast_base;
     let mut out = pert.clone();
     for k in 0..out.outputs.nrows() {
         for c in 0..out.outputs.ncols() {
@@ -733,5 +733,5 @@ pub fn rereference_to_piloted(
     }
     out.load_notes
         .push("baseline: the piloted replay (residual against the Sim)".into());
-    Ok(out)
+    out
 }

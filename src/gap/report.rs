@@ -41,6 +41,8 @@ pub struct DiagnosisSummary {
     pub after_outputs: Option<DMatrix<f64>>,
     /// Remarks (e.g. "no candidate closes the gap").
     pub notes: Vec<String>,
+    /// Wall time of the refinement on the piloted Sim (part of the diagnosis), s.
+    pub refine_s: f64,
 }
 
 /// Gap before/after per channel (held-out segments when there are any, else the whole flight).
@@ -172,6 +174,8 @@ pub struct RunTimes {
     pub localize_s: f64,
     /// Diagnosis.
     pub diagnose_s: f64,
+    /// Of the diagnosis: refitting the verdict with the piloted Sim flying it.
+    pub refine_s: f64,
     /// Total.
     pub total_s: f64,
 }
@@ -372,13 +376,14 @@ pub fn write_report_dir(
     let _ = writeln!(md, "# Sim-to-real gap report\n");
     let _ = writeln!(
         md,
-        "Run time {:.2} s (load {:.2}, model {:.2}, replay {:.2}, localize {:.2}, diagnose {:.2}).\n",
+        "Run time {:.2} s (load {:.2}, model {:.2}, replay {:.2}, localize {:.2}, diagnose {:.2} of which refinement on the piloted Sim {:.2}).\n",
         report.run_time_s.total_s,
         report.run_time_s.load_s,
         report.run_time_s.model_s,
         report.run_time_s.replay_s,
         report.run_time_s.localize_s,
-        report.run_time_s.diagnose_s
+        report.run_time_s.diagnose_s,
+        report.run_time_s.refine_s
     );
     if report.flights.len() > 1 {
         let _ = writeln!(md, "## By flight condition\n\n| flight | KEAS | altitude m | fuel | mean NRMSE | worst channel | its NRMSE |\n|---|---|---|---|---|---|---|");

@@ -60,8 +60,8 @@ use super::bench::{
 use super::diagnose::{diagnose_modal, DiagnoseOptions, Diagnosis};
 use super::effects::{delay, lowpass_foh, resonance, Effect, EffectKind, ModalModel};
 use super::replay::{
-    apply_to_actuator, replay_piloted, rereference_to_piloted, sim_options_at,
-    vehicle_base_effects, ReplayModel, TrimReference,
+    apply_to_actuator, replay_piloted, sim_options_at, vehicle_base_effects, ReplayModel,
+    TrimReference,
 };
 use super::synth::{design_inputs, heldout_visibility, InputDesign, SynthOptions};
 use super::FlightData;
@@ -464,27 +464,22 @@ impl SimTruthBed {
             let rp = replay_piloted(&self.vehicle, flight)?;
             let base = vehicle_base_effects(&self.vehicle, flight);
             let rp = trim.output_perturbation(flight, &rp.outputs);
-            let data = rereference_to_piloted(&pert, &rp, &self.modal, &base)?;
             let opts = DiagnoseOptions {
                 base_effects: base,
                 ..dopts.clone()
             };
-            let mut d = diagnose_modal(&self.modal, &data, &self.noise, &opts)?;
             // As `xflex gap` does: the actuator effects refitted with the Sim flying them.
-            let r = crate::gap::refine::PilotedRefinement {
+            let d = crate::gap::refine::diagnose_piloted(&crate::gap::refine::PilotedInputs {
                 vehicle: &self.vehicle,
                 flight,
                 trim: &trim,
                 pert: &pert,
                 piloted_pert: &rp,
                 modal: &self.modal,
-                data: &data,
                 noise_rms: &self.noise,
                 opts: &opts,
-            };
-            if r.refine(&mut d, opts.threads)?.is_none() {
-                r.rescue(&mut d, opts.threads)?;
-            }
+            })?
+            .diagnosis;
             return Ok(d);
         }
         diagnose_modal(&self.modal, &pert, &self.noise, dopts)
