@@ -33,6 +33,7 @@ use super::effects::{resonance, Effect, EffectKind, ModalModel, ModalSummary};
 use super::synth::{
     design_inputs, heldout_visibility, random_effect, synth_flight, InputDesign, SynthOptions,
 };
+use super::FlightData;
 use crate::model::ss::StateSpace;
 
 /// Options of [`run_bench`].
@@ -115,6 +116,9 @@ pub struct SimBenchOptions {
     pub sim: super::simtruth::SimTruthOptions,
     /// Diagnosis options.
     pub diagnose: DiagnoseOptions,
+    /// Also time one diagnosis of a ~120 s Sim-truth flight at 200 Hz against the piloted
+    /// replay (the issue's timing case on the path `xflex run` logs take).
+    pub long_flight_timing: bool,
 }
 
 impl Default for SimBenchOptions {
@@ -130,6 +134,7 @@ impl Default for SimBenchOptions {
             only_kinds: Vec::new(),
             sim: super::simtruth::SimTruthOptions::default(),
             diagnose: DiagnoseOptions::default(),
+            long_flight_timing: true,
         }
     }
 }
@@ -167,7 +172,10 @@ pub struct CaseResult {
     pub kind_correct: bool,
     /// Target correct given the kind (single).
     pub target_correct: bool,
-    /// Parameter error (single, kind and target correct).
+    /// Target correct or indistinguishable from the true one on this flight's commands
+    /// ([`super::diagnose::indistinguishable_targets`]; single).
+    pub target_up_to_indistinguishable: bool,
+    /// Parameter error (single, kind correct and target correct or indistinguishable).
     pub param_error: Option<f64>,
     /// Held-out shrink.
     pub shrink: Option<f64>,
@@ -190,6 +198,8 @@ pub struct KindRow {
     pub kind_correct: usize,
     /// Target correct.
     pub target_correct: usize,
+    /// Target correct or indistinguishable from the true one on the flight's commands.
+    pub target_up_to_indistinguishable: usize,
     /// Median parameter error.
     pub median_param_error: Option<f64>,
     /// Median shrink.
@@ -207,6 +217,9 @@ pub struct BenchSummary {
     pub top1_accuracy: f64,
     /// Target accuracy among kind-correct single cases.
     pub target_accuracy: f64,
+    /// The same, counting a target the flight's commands cannot tell from the true one
+    /// (proportional commands, [`super::diagnose::indistinguishable_targets`]) as correct.
+    pub target_accuracy_up_to_indistinguishable: f64,
     /// Median parameter error (kind and target correct).
     pub median_param_error: f64,
     /// Fraction of those with parameter error <= 15 %.
@@ -265,6 +278,57 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     })
+}
+
+/// How a case's verdict scores against its truth (see [`CaseResult`]'s fields).
+pub struct VerdictScore {
+    /// Top-1 kind correct (single), all truths found (two), empty verdict (none and
+    /// out-of-library).
+    pub kind_correct: bool,
+    /// Target correct given the kind (single; as `kind_correct` otherwise).
+    pub target_correct: bool,
+    /// Target correct or indistinguishable from the true one on the flight's commands.
+    pub target_up_to_indistinguishable: bool,
+    /// Parameter error (single, kind correct, target correct or indistinguishable).
+    pub param_error: Option<f64>,
+}
+
+/// Scores `verdict` against `truth` for a case of kind `case` flown as `flight` (its commands
+/// decide which targets are indistinguishable). Shared by both benchmarks' truths.
+pub fn score_verdict(
+    case: &CaseKind,
+    truth: &[Effect],
+    verdict: &[Effect],
+    flight: &FlightData,
+) -> VerdictScore {
+    let all_found = |pred: bool| VerdictScore {
+        kind_correct: pred,
+        target_correct: pred,
+        target_up_to_indistinguishable: pred,
+        param_error: None,
+    };
+    match case {
+        CaseKind::Single => {
+            let t = &truth[0];
+            match verdict.first() {
+                Some(v) if v.kind == t.kind => {
+                    let exact = v.target == t.target;
+                    let equivalent = exact
+                        || super::diagnose::indistinguishable_targets(flight, v)
+                            .contains(&t.target);
+                    VerdictScore {
+                        kind_correct: true,
+                        target_correct: exact,
+                        target_up_to_indistinguishable: equivalent,
+                        param_error: equivalent.then(|| param_error(t, v)),
+                    }
+                }
+                _ => all_found(false),
+            }
+        }
+        CaseKind::Two => all_found(truth.iter().all(|t| verdict.iter().any(|v| same(t, v)))),
+        CaseKind::None | CaseKind::OutOfLibrary => all_found(verdict.is_empty()),
+    }
 }
 
 /// Parameter error of `est` against `truth` (see the module doc).
@@ -334,17 +398,18 @@ impl BenchSummary {
 pub fn table_text(per_kind: &[KindRow], s: &BenchSummary) -> String {
     let mut o = String::new();
     o.push_str(&format!(
-        "{:<22} {:>5} {:>6} {:>7} {:>10} {:>8}\n",
-        "kind", "cases", "kind", "target", "param_err", "shrink"
+        "{:<22} {:>5} {:>6} {:>7} {:>8} {:>10} {:>8}\n",
+        "kind", "cases", "kind", "target", "target~", "param_err", "shrink"
     ));
     let fmt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     for r in per_kind {
         o.push_str(&format!(
-            "{:<22} {:>5} {:>6} {:>7} {:>10} {:>8}\n",
+            "{:<22} {:>5} {:>6} {:>7} {:>8} {:>10} {:>8}\n",
             r.kind.name(),
             r.cases,
             r.kind_correct,
             r.target_correct,
+            r.target_up_to_indistinguishable,
             fmt(r.median_param_error),
             fmt(r.median_shrink)
         ));
@@ -366,8 +431,10 @@ pub fn table_text(per_kind: &[KindRow], s: &BenchSummary) -> String {
         100.0 * s.top1_accuracy
     ));
     o.push_str(&format!(
-        "target accuracy       {:.1} %  (>= 90 % of those)\n",
-        100.0 * s.target_accuracy
+        "target accuracy       {:.1} %  (>= 90 % of those; {:.1} % counting targets the \
+         flight's commands cannot tell apart, target~)\n",
+        100.0 * s.target_accuracy,
+        100.0 * s.target_accuracy_up_to_indistinguishable
     ));
     o.push_str(&format!(
         "parameter error       median {:.3}, {:.0} % within 15 %\n",
@@ -713,25 +780,7 @@ fn run_case(
         &format!("case{index}"),
     )?;
     let d = diagnose_modal(prep.modal, &flight, &prep.noise, &opts.diagnose)?;
-    let (kind_correct, target_correct, param_error) = match case {
-        CaseKind::Single => {
-            let t = &truth[0];
-            match d.verdict.first() {
-                Some(v) if v.kind == t.kind => {
-                    let tgt = v.target == t.target;
-                    (true, tgt, if tgt { Some(param_error(t, v)) } else { None })
-                }
-                _ => (false, false, None),
-            }
-        }
-        CaseKind::Two => {
-            let all = truth.iter().all(|t| d.verdict.iter().any(|v| same(t, v)));
-            (all, all, None)
-        }
-        CaseKind::None | CaseKind::OutOfLibrary => {
-            (d.verdict.is_empty(), d.verdict.is_empty(), None)
-        }
-    };
+    let sc = score_verdict(case, &truth, &d.verdict, &flight);
     Ok(CaseResult {
         index,
         case: case.clone(),
@@ -739,9 +788,10 @@ fn run_case(
         out_of_library: ool,
         visibility: vis,
         verdict: d.verdict.clone(),
-        kind_correct,
-        target_correct,
-        param_error,
+        kind_correct: sc.kind_correct,
+        target_correct: sc.target_correct,
+        target_up_to_indistinguishable: sc.target_up_to_indistinguishable,
+        param_error: sc.param_error,
         shrink: d.shrink,
         no_candidate_closes_it: d.no_candidate_closes_it,
         notes: d.notes.clone(),
@@ -766,6 +816,10 @@ pub fn per_kind_rows(cases: &[CaseResult]) -> Vec<KindRow> {
                 cases: cs.len(),
                 kind_correct: cs.iter().filter(|c| c.kind_correct).count(),
                 target_correct: cs.iter().filter(|c| c.target_correct).count(),
+                target_up_to_indistinguishable: cs
+                    .iter()
+                    .filter(|c| c.target_up_to_indistinguishable)
+                    .count(),
                 median_param_error: median(cs.iter().filter_map(|c| c.param_error).collect()),
                 median_shrink: median(cs.iter().filter_map(|c| c.shrink).collect()),
             })
@@ -786,6 +840,10 @@ pub fn summarize(
     let ns = single.len().max(1) as f64;
     let kc = single.iter().filter(|c| c.kind_correct).count();
     let tc = single.iter().filter(|c| c.target_correct).count();
+    let tc_eq = single
+        .iter()
+        .filter(|c| c.target_up_to_indistinguishable)
+        .count();
     let perr: Vec<f64> = single.iter().filter_map(|c| c.param_error).collect();
     let shr: Vec<f64> = single
         .iter()
@@ -801,6 +859,7 @@ pub fn summarize(
         single_cases: single.len(),
         top1_accuracy: kc as f64 / ns,
         target_accuracy: tc as f64 / kc.max(1) as f64,
+        target_accuracy_up_to_indistinguishable: tc_eq as f64 / kc.max(1) as f64,
         median_param_error: median(perr.clone()).unwrap_or(f64::NAN),
         param_within_15pct: perr.iter().filter(|&&e| e <= 0.15).count() as f64
             / perr.len().max(1) as f64,

@@ -112,6 +112,20 @@ pub struct BenchArgs {
     /// piloted flexible Sim with the effect in its signal path: model error in every flight).
     #[arg(long, value_enum, default_value = "linear")]
     pub truth: BenchTruthArg,
+    /// Stick-to-surface mixer of the `--truth sim` flights: `standard` (the vehicle's own, as
+    /// every `xflex run` flight: several surfaces move in proportion) or `excitation` (a
+    /// flight-test excitation mixer: no two surfaces' commands proportional).
+    #[arg(long, value_enum, default_value = "standard")]
+    pub mixer: BenchMixerArg,
+}
+
+/// The mixer of the Sim-truth flights (`xflex gap bench --truth sim --mixer`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchMixerArg {
+    /// The vehicle's own mixer.
+    Standard,
+    /// Every surface on all three stick axes with its own weights.
+    Excitation,
 }
 
 /// Where `xflex gap bench`'s synthetic flights come from.
@@ -239,8 +253,9 @@ pub fn run_diagnosis(
             effect: e.kind.name().to_string(),
             target: e.target.clone(),
             params: e.named_params(&base.output_names),
+            indistinguishable_from: crate::gap::diagnose::indistinguishable_targets(flight, e),
         })
-        .collect();
+        .collect::<Vec<_>>();
     let ranking = d
         .ranking
         .iter()
@@ -255,6 +270,19 @@ pub fn run_diagnosis(
         })
         .collect();
     let mut notes = d.notes.clone();
+    for v in verdict
+        .iter()
+        .filter(|v| !v.indistinguishable_from.is_empty())
+    {
+        notes.push(format!(
+            "{} on `{}`: the flight's commands of {} are proportional to `{}`'s (|r| >= {}), so              the resonance's input could as well be any of them; fly independent surface              excitation to tell them apart",
+            v.effect,
+            v.target,
+            v.indistinguishable_from.join(", "),
+            v.target,
+            crate::gap::diagnose::PROPORTIONAL_COMMAND_CORRELATION
+        ));
+    }
     notes.push(format!(
         "held-out normalized MSE before {:.3}, after {:.3}, floor {:.3}; shrink {}{}",
         d.gap_before,
@@ -336,6 +364,10 @@ pub fn bench_command(args: &BenchArgs) -> anyhow::Result<i32> {
         return crate::gap::simtruth::sim_bench_command(
             args.cases,
             args.seed,
+            match args.mixer {
+                BenchMixerArg::Standard => crate::gap::simtruth::TruthMixer::Standard,
+                BenchMixerArg::Excitation => crate::gap::simtruth::TruthMixer::Excitation,
+            },
             args.json.as_deref(),
         );
     }

@@ -83,6 +83,14 @@ pub struct DiagnoseOptions {
     /// target replaces the base one, so its fitted parameter is the total (e.g. the whole
     /// freeplay width, not the excess over the nominal).
     pub base_effects: Vec<Effect>,
+    /// Outputs added before the sensor effects act and removed after (`n x p`, the simulator's
+    /// output order): against the piloted replay, the replay minus the fast base run, so a
+    /// sensor's scale or bandwidth transforms the Sim's outputs, as the real sensor does, and
+    /// not the linear model's (measured on Sim-truth flights: a true `sensor_scale` on Nz left
+    /// 5.4 % of the channel's excess when it scaled the linear model's Nz, which differs from
+    /// the Sim's). `None`: the model's own outputs.
+    #[serde(skip)]
+    pub sensor_offset: Option<std::sync::Arc<DMatrix<f64>>>,
 }
 
 impl Default for DiagnoseOptions {
@@ -100,6 +108,7 @@ impl Default for DiagnoseOptions {
             threads: 2,
             min_step_close: 0.2,
             base_effects: Vec::new(),
+            sensor_offset: None,
         }
     }
 }
@@ -256,6 +265,13 @@ fn channel_variances(ctx: &Ctx, r: &DMatrix<f64>) -> Vec<f64> {
     out
 }
 
+/// Share of a channel's held-out excess over its floor that a verdict may leave there and
+/// still count as closing it ([`held_out_gaps`]).
+const PARTIAL_CLOSE_FRACTION: f64 = 0.05;
+/// ... when the channel also stays at least this many times its floor (a remainder near the
+/// floor is noise-level, whatever its share).
+const PARTIAL_CLOSE_FLOOR_MULTIPLE: f64 = 2.0;
+
 /// Whether a held-out mean normalized MSE `gap` is significantly above the noise floor (1):
 /// more than four standard errors plus 0.02 (the noise RMS itself is known to a few per cent).
 fn gap_is_significant(gap: f64, se: f64) -> bool {
@@ -276,6 +292,8 @@ struct Ctx<'a> {
     ho_runs: Vec<std::ops::Range<usize>>,
     excited: Vec<usize>,
     max_lag: usize,
+    /// [`DiagnoseOptions::sensor_offset`].
+    sensor_offset: Option<std::sync::Arc<DMatrix<f64>>>,
 }
 
 /// Largest surface-position forcing of a column's base rate limit or freeplay, as a fraction of
@@ -785,12 +803,41 @@ fn delta(ctx: &Ctx, cur: &Current, e: &Effect) -> DMatrix<f64> {
         }
         EffectKind::SensorScale | EffectKind::SensorBias | EffectKind::SensorBandwidth => {
             let all = with_effect(&cur.effects, e);
-            match m.apply_sensor_effects(&all, &cur.run.y_raw) {
+            match sensed(m, &all, &cur.run.y_raw, ctx.sensor_offset.as_deref()) {
                 Ok(y) => y - &cur.run.y,
                 Err(_) => zero(),
             }
         }
     }
+}
+
+/// The sensor effects in `effects` applied to raw outputs `y_raw` shifted by `offset` (and the
+/// shift removed): [`DiagnoseOptions::sensor_offset`].
+fn sensed(
+    m: &ModalModel,
+    effects: &[Effect],
+    y_raw: &DMatrix<f64>,
+    offset: Option<&DMatrix<f64>>,
+) -> Result<DMatrix<f64>, super::effects::EffectError> {
+    match offset {
+        Some(c) => Ok(m.apply_sensor_effects(effects, &(y_raw + c))? - c),
+        None => m.apply_sensor_effects(effects, y_raw),
+    }
+}
+
+/// [`ModalModel::simulate`] with the sensor effects acting on the outputs shifted by
+/// `offset` ([`DiagnoseOptions::sensor_offset`]).
+pub fn simulate_offset(
+    m: &ModalModel,
+    effects: &[Effect],
+    u: &DMatrix<f64>,
+    offset: Option<&DMatrix<f64>>,
+) -> anyhow::Result<SimRun> {
+    let mut run = m.simulate(effects, u)?;
+    if offset.is_some() {
+        run.y = sensed(m, effects, &run.y_raw, offset)?;
+    }
+    Ok(run)
 }
 
 /// Per-output least-squares gains of a resonance `(q, q'/w)` against the residual on `idx`;
@@ -1259,6 +1306,16 @@ fn build_ctx<'a>(
             }
         }
     }
+    if let Some(c) = &opts.sensor_offset {
+        anyhow::ensure!(
+            c.nrows() == data.n_samples() && c.ncols() == modal.output_names.len(),
+            "sensor offset is {}x{}, the flight {} samples x {} model outputs",
+            c.nrows(),
+            c.ncols(),
+            data.n_samples(),
+            modal.output_names.len()
+        );
+    }
     anyhow::ensure!(!train.is_empty(), "no training segment");
     anyhow::ensure!(!ho.is_empty(), "no held-out segment");
     let rms: Vec<f64> = (0..m)
@@ -1279,6 +1336,7 @@ fn build_ctx<'a>(
         ho_runs,
         excited,
         max_lag: (opts.acf_max_lag_s / modal.dt_s).round() as usize,
+        sensor_offset: opts.sensor_offset.clone(),
     })
 }
 
@@ -1293,7 +1351,7 @@ pub fn diagnose_modal(
     let ctx = build_ctx(modal, data, noise_rms, opts)?;
     let mut notes = Vec::new();
     let base = opts.base_effects.clone();
-    let base_run = modal.simulate(&base, &ctx.u)?;
+    let base_run = simulate_offset(modal, &base, &ctx.u, ctx.sensor_offset.as_deref())?;
     let r_base = ctx.residual(&base_run.y);
     let mut cur = Current::new(
         base.clone(),
@@ -1459,13 +1517,13 @@ pub fn diagnose_modal(
         ));
         let effects = with_effect(&cur.effects, &e);
         let cur_modal = modal.with_mode_effects(&effects)?;
-        let cur_run = modal.simulate(&effects, &ctx.u)?;
+        let cur_run = simulate_offset(modal, &effects, &ctx.u, ctx.sensor_offset.as_deref())?;
         cur = Current::new(effects, base.clone(), cur_modal, cur_run, opts.threads)?;
     }
     // Gaps before and after on held-out segments.
     let r_after = ctx.residual(&cur.run.y);
     let selected = cur.selected();
-    let g = held_out_gaps(&ctx, &r_base, &r_after, !selected.is_empty(), opts);
+    let g = held_out_gaps(&ctx, &r_base, &r_after, selected.len(), opts);
     notes.extend(g.note.clone());
     Ok(Diagnosis {
         verdict: selected,
@@ -1505,9 +1563,10 @@ fn held_out_gaps(
     ctx: &Ctx,
     r_base: &DMatrix<f64>,
     r_after: &DMatrix<f64>,
-    selected: bool,
+    selected_count: usize,
     opts: &DiagnoseOptions,
 ) -> HeldOutGaps {
+    let selected = selected_count > 0;
     let modal = ctx.modal;
     let sigma = &ctx.sigma;
     let nb = channel_nmse(ctx, &ctx.ho, r_base);
@@ -1523,9 +1582,35 @@ fn held_out_gaps(
         None
     };
     let remaining = gap_is_significant(gap_after, se);
+    // A verdict that leaves a channel well above its floor with a share of that channel's
+    // excess does not close the gap there, whatever the mean shrink says (a sensor delay
+    // outside the library, fitted as the closest library effects: Sim-truth flights kept 5.8 %
+    // of Nz's excess at 8854x floor, 11 % of q's at 2584x; a correct verdict keeps < 1 %).
+    let var_after = channel_variances(ctx, r_after);
+    let partial: Vec<(String, f64, f64)> = if selected {
+        ctx.ch
+            .iter()
+            .zip(&var_after)
+            .filter_map(|(&i, var_i)| {
+                let (eb, ea) = (nb[i] - 1.0, na[i] - 1.0);
+                let significant = ea > 4.0 * var_i.sqrt() + 0.02;
+                (significant
+                    && na[i] >= PARTIAL_CLOSE_FLOOR_MULTIPLE
+                    && ea >= PARTIAL_CLOSE_FRACTION * eb)
+                    .then(|| (modal.output_names[i].clone(), ea / eb.max(1e-300), na[i]))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    // Selection that used every step it may and still leaves a significant gap.
+    let exhausted = selected_count >= opts.max_effects && any_channel_gap_significant(ctx, r_after);
     let no_close = gap_significant
         && remaining
-        && (!selected || shrink.is_some_and(|s| s < opts.closes_threshold));
+        && (!selected
+            || shrink.is_some_and(|s| s < opts.closes_threshold)
+            || !partial.is_empty()
+            || exhausted);
     let channels: Vec<ChannelGap> = ctx
         .ch
         .iter()
@@ -1571,9 +1656,29 @@ fn held_out_gaps(
             })
             .map(|b| format!("{:.1}-{:.1} Hz", b.lo_hz, b.hi_hz))
             .unwrap_or_default();
+        let why = if partial.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; the verdict, the library's closest approximation, leaves {}",
+                partial
+                    .iter()
+                    .map(|(n, f, a)| format!("{:.1} % of {n}'s excess ({a:.1}x floor)", 100.0 * f))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        };
+        let why = if exhausted {
+            format!(
+                "{why}; selection used all {} steps and a significant gap remains",
+                opts.max_effects
+            )
+        } else {
+            why
+        };
         note = Some(format!(
             "no candidate closes it: a gap of {:.2} (floor 1) remains on held-out segments, \
-             mostly in {} and the {} band",
+             mostly in {} and the {} band{why}",
             gap_after,
             names.join(", "),
             best_band
@@ -1604,10 +1709,15 @@ pub fn regap(
     diag: &mut Diagnosis,
 ) -> anyhow::Result<()> {
     let ctx = build_ctx(modal, data, noise_rms, opts)?;
-    let base_run = modal.simulate(&opts.base_effects, &ctx.u)?;
+    let base_run = simulate_offset(
+        modal,
+        &opts.base_effects,
+        &ctx.u,
+        ctx.sensor_offset.as_deref(),
+    )?;
     let r_base = ctx.residual(&base_run.y);
     let r_after = ctx.residual(y_after);
-    let g = held_out_gaps(&ctx, &r_base, &r_after, !diag.verdict.is_empty(), opts);
+    let g = held_out_gaps(&ctx, &r_base, &r_after, diag.verdict.len(), opts);
     diag.notes
         .retain(|n| !n.starts_with("no candidate closes it"));
     diag.notes.extend(g.note);
@@ -1648,6 +1758,50 @@ pub fn training_cost(
     let ctx = build_ctx(modal, data, noise_rms, opts)?;
     let r = ctx.residual(y);
     Ok(ctx.cost(&ctx.train, &r, None))
+}
+
+/// Smallest |correlation| between two command columns for a resonance's input to count as
+/// indistinguishable between them ([`indistinguishable_targets`]): the vehicle mixer's
+/// proportional surfaces give 1 to round-off; any independent excitation is far below.
+pub const PROPORTIONAL_COMMAND_CORRELATION: f64 = 0.999;
+
+/// The other inputs a verdict effect `e` could equally be on, given the flight's commands: for
+/// an `unmodelled_mode` (its output gains are free, so only the input's waveform identifies
+/// it), the inputs whose command is proportional to the target's (Pearson |r| >=
+/// [`PROPORTIONAL_COMMAND_CORRELATION`] over the flight): with the vehicle's own mixer the six
+/// pitch surfaces (and WF3L, WF4L) get the same waveform, and no flight flown through it can
+/// tell them apart. Empty for every other kind (their output pattern is the model's own and
+/// differs between surfaces) and when the target is not an input of `data`.
+pub fn indistinguishable_targets(data: &FlightData, e: &Effect) -> Vec<String> {
+    if e.kind != EffectKind::UnmodelledMode {
+        return Vec::new();
+    }
+    let Some(j) = data.input_index(&e.target) else {
+        return Vec::new();
+    };
+    let centred = |c: usize| -> Vec<f64> {
+        let col: Vec<f64> = data.inputs.column(c).iter().copied().collect();
+        let finite: Vec<f64> = col.iter().copied().filter(|v| v.is_finite()).collect();
+        let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+        col.iter()
+            .map(|v| if v.is_finite() { v - mean } else { 0.0 })
+            .collect()
+    };
+    let a = centred(j);
+    let aa: f64 = a.iter().map(|v| v * v).sum();
+    if aa <= 0.0 {
+        return Vec::new();
+    }
+    (0..data.input_names.len())
+        .filter(|&c| c != j)
+        .filter(|&c| {
+            let b = centred(c);
+            let bb: f64 = b.iter().map(|v| v * v).sum();
+            let ab: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            bb > 0.0 && ab.abs() >= PROPORTIONAL_COMMAND_CORRELATION * (aa * bb).sqrt()
+        })
+        .map(|c| data.input_names[c].clone())
+        .collect()
 }
 
 /// Whether a kind's target names an input (used by reports).

@@ -94,9 +94,18 @@ pub struct PilotedDiagnosis {
 /// ([`PilotedRefinement::refine`]) or, when nothing was named, the rescue
 /// ([`PilotedRefinement::rescue`]).
 pub fn diagnose_piloted(inp: &PilotedInputs) -> anyhow::Result<PilotedDiagnosis> {
+    let t_all = std::time::Instant::now();
     let fast_base = fast_outputs(inp.modal, &inp.opts.base_effects, inp.pert)?;
     let data = rereference_to_piloted(inp.pert, inp.piloted_pert, &fast_base);
-    let mut diagnosis = diagnose_modal(inp.modal, &data, inp.noise_rms, inp.opts)?;
+    // Sensor effects act on the Sim's outputs: offset = piloted replay - fast base run.
+    let piloted_sim = to_simulator_order(inp.modal, inp.pert, inp.piloted_pert);
+    let fast_sim = to_simulator_order(inp.modal, inp.pert, &fast_base);
+    let offset = (piloted_sim - fast_sim).map(|v| if v.is_finite() { v } else { 0.0 });
+    let opts = DiagnoseOptions {
+        sensor_offset: Some(std::sync::Arc::new(offset)),
+        ..inp.opts.clone()
+    };
+    let mut diagnosis = diagnose_modal(inp.modal, &data, inp.noise_rms, &opts)?;
     let t = std::time::Instant::now();
     let r = PilotedRefinement {
         vehicle: inp.vehicle,
@@ -108,14 +117,21 @@ pub fn diagnose_piloted(inp: &PilotedInputs) -> anyhow::Result<PilotedDiagnosis>
         fast_base: &fast_base,
         data: &data,
         noise_rms: inp.noise_rms,
-        opts: inp.opts,
+        opts: &opts,
     };
-    let threads = inp.opts.threads;
+    let threads = opts.threads;
     let refined_after = match r.refine(&mut diagnosis, threads)? {
         Some(a) => Some(a),
-        None => r.rescue(&mut diagnosis, threads)?,
+        None => match r.rescue(&mut diagnosis, threads)? {
+            Some(a) => Some(a),
+            // No Sim-carried effect: the nominal replay with the rest of the verdict.
+            None if !diagnosis.verdict.is_empty() => Some(r.predict(&[], &diagnosis.verdict)?.1),
+            None => None,
+        },
     };
     let refine_s = t.elapsed().as_secs_f64();
+    // The diagnosis' time covers the whole of it, the Sim refinement included.
+    diagnosis.time_s = t_all.elapsed().as_secs_f64();
     Ok(PilotedDiagnosis {
         diagnosis,
         refined_after,
@@ -157,44 +173,60 @@ impl PilotedRefinement<'_> {
     /// of `verdict`: in the re-referenced frame (simulator output order), and as perturbation
     /// outputs of the flight (its column order, for the report's "after").
     fn predict(&self, act: &[Effect], verdict: &[Effect]) -> anyhow::Result<Prediction> {
-        let rp = replay_piloted_with(self.vehicle, self.flight, act)?;
-        let rp = self.trim.output_perturbation(self.flight, &rp.outputs);
+        // The Sim flies its effects (none: the nominal replay, already flown).
+        let rp = if act.is_empty() {
+            self.piloted_pert.clone()
+        } else {
+            let rp = replay_piloted_with(self.vehicle, self.flight, act)?;
+            self.trim.output_perturbation(self.flight, &rp.outputs)
+        };
         let base = &self.opts.base_effects;
         let fold = |list: &[Effect]| {
             list.iter()
                 .fold(base.clone(), |acc, e| with_effect(&acc, e))
         };
-        let others: Vec<Effect> = verdict
+        let is_sensor = |e: &Effect| {
+            matches!(
+                e.kind,
+                EffectKind::SensorScale | EffectKind::SensorBias | EffectKind::SensorBandwidth
+            )
+        };
+        // The rest of the verdict but the sensor effects (mode and resonance effects) as the
+        // fast simulator's change; the sensor effects then act on the Sim's outputs.
+        let structural: Vec<Effect> = verdict
             .iter()
-            .filter(|e| !sim_carries(e.kind))
+            .filter(|e| !sim_carries(e.kind) && !is_sensor(e))
             .cloned()
             .collect();
-        let other_delta = if others.is_empty() {
-            None
-        } else {
-            let with = fast_outputs(self.modal, &fold(verdict), self.pert)?;
+        let mut after = rp;
+        if !structural.is_empty() {
+            let mut with_list = act.to_vec();
+            with_list.extend(structural);
+            let with = fast_outputs(self.modal, &fold(&with_list), self.pert)?;
             let without = fast_outputs(self.modal, &fold(act), self.pert)?;
-            Some(with - without)
-        };
-        let n = self.pert.n_samples();
-        let p = self.modal.output_names.len();
-        let after = match &other_delta {
-            Some(d) => &rp + d,
-            None => rp.clone(),
-        };
-        let mut y = DMatrix::from_element(n, p, f64::NAN);
-        for (i, name) in self.modal.output_names.iter().enumerate() {
-            let Some(c) = self.pert.output_index(name) else {
-                continue;
-            };
-            for k in 0..n {
-                let mut v = self.fast_base[(k, c)] + rp[(k, c)] - self.piloted_pert[(k, c)];
-                if let Some(d) = &other_delta {
-                    v += d[(k, c)];
+            after += with - without;
+        }
+        let sensors: Vec<Effect> = verdict.iter().filter(|e| is_sensor(e)).cloned().collect();
+        if !sensors.is_empty() {
+            let y = to_simulator_order(self.modal, self.pert, &after).map(|v| {
+                if v.is_finite() {
+                    v
+                } else {
+                    0.0
                 }
-                y[(k, i)] = v;
+            });
+            let y = self.modal.apply_sensor_effects(&sensors, &y)?;
+            for (i, name) in self.modal.output_names.iter().enumerate() {
+                if let Some(c) = self.pert.output_index(name) {
+                    after.set_column(c, &y.column(i));
+                }
             }
         }
+        let y = to_simulator_order(
+            self.modal,
+            self.pert,
+            &(self.fast_base + &after - self.piloted_pert),
+        );
         Ok((y, after))
     }
 
@@ -476,15 +508,21 @@ impl PilotedRefinement<'_> {
     /// The fast base run in the re-referenced frame (simulator output order): what reproduces
     /// the piloted replay there (the prediction with no effect flown).
     fn fast_base_in_simulator_order(&self) -> DMatrix<f64> {
-        let n = self.pert.n_samples();
-        let mut y = DMatrix::from_element(n, self.modal.output_names.len(), f64::NAN);
-        for (i, name) in self.modal.output_names.iter().enumerate() {
-            if let Some(c) = self.pert.output_index(name) {
-                y.set_column(i, &self.fast_base.column(c));
-            }
-        }
-        y
+        to_simulator_order(self.modal, self.pert, self.fast_base)
     }
+}
+
+/// Flight-column-order outputs `y` of `pert` in the simulator's output order (NaN where the
+/// flight has no such column).
+fn to_simulator_order(modal: &ModalModel, pert: &FlightData, y: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = pert.n_samples();
+    let mut out = DMatrix::from_element(n, modal.output_names.len(), f64::NAN);
+    for (i, name) in modal.output_names.iter().enumerate() {
+        if let Some(c) = pert.output_index(name) {
+            out.set_column(i, &y.column(c));
+        }
+    }
+    out
 }
 
 /// `(log factor, cost)` of the trials of start `s`, by log factor.

@@ -28,6 +28,10 @@ pub struct VerdictItem {
     pub target: String,
     /// Fitted parameters by name.
     pub params: serde_json::Value,
+    /// Other targets the flight cannot tell from `target` (an `unmodelled_mode` on a surface
+    /// whose command is proportional to others': [`super::diagnose::indistinguishable_targets`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub indistinguishable_from: Vec<String>,
 }
 
 /// What a diagnosis returns to the report (the diagnosis module's result, flattened).

@@ -54,8 +54,8 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use super::bench::{
-    param_error, per_kind_rows, summarize, table_text, BenchSummary, CaseKind, CaseResult, KindRow,
-    SimBenchOptions,
+    per_kind_rows, score_verdict, summarize, table_text, BenchSummary, CaseKind, CaseResult,
+    KindRow, SimBenchOptions,
 };
 use super::diagnose::{diagnose_modal, DiagnoseOptions, Diagnosis};
 use super::effects::{delay, lowpass_foh, resonance, Effect, EffectKind, ModalModel};
@@ -704,6 +704,12 @@ pub fn run_sim_bench(opts: &SimBenchOptions) -> anyhow::Result<SimBenchReport> {
     both.sort_by_key(|c| c.0.index);
     let cases: Vec<CaseResult> = both.iter().map(|c| c.0.clone()).collect();
     let piloted: Vec<CaseResult> = both.iter().filter_map(|c| c.1.clone()).collect();
+    let (long_t, long_desc) = if opts.long_flight_timing {
+        let (t, d) = time_long_piloted_flight(opts)?;
+        (Some(t), Some(d))
+    } else {
+        (None, None)
+    };
     Ok(SimBenchReport {
         options: opts.clone(),
         per_kind: per_kind_rows(&cases),
@@ -711,12 +717,43 @@ pub fn run_sim_bench(opts: &SimBenchOptions) -> anyhow::Result<SimBenchReport> {
         piloted_summary: if piloted.is_empty() {
             None
         } else {
-            Some(summarize(&piloted, None, None))
+            Some(summarize(&piloted, long_t, long_desc))
         },
         cases,
         piloted_cases: piloted,
         wall_s: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// The issue's timing case on the piloted path: a ~120 s flight at 200 Hz
+/// ([`SynthOptions::long_flight`] on the stick axes) flown by the Sim with 0.55 deg of freeplay
+/// on WF4L, diagnosed against the piloted replay on all threads as `xflex gap` does (the
+/// piloted replay, the fast selection, the refinement on the Sim; the model is built before the
+/// clock starts, 0.2 s in `xflex gap`). Returns the wall time, s, and (duration s, rate Hz).
+fn time_long_piloted_flight(opts: &SimBenchOptions) -> anyhow::Result<(f64, (f64, f64))> {
+    let lo = SimTruthOptions {
+        layout: SynthOptions::long_flight(),
+        ..opts.sim.clone()
+    };
+    let bed = SimTruthBed::new(&lo)?;
+    let truth = SimTruth {
+        effects: vec![Effect::new(
+            EffectKind::Freeplay,
+            "WF4L",
+            vec![0.55_f64.to_radians()],
+        )],
+        ..SimTruth::default()
+    };
+    let flight = bed.fly(&truth, opts.seed ^ 0x5eed_1209, "long")?;
+    let t = Instant::now();
+    let _ = bed.diagnose(&flight, ReplayModel::Piloted, &opts.diagnose)?;
+    Ok((
+        t.elapsed().as_secs_f64(),
+        (
+            flight.n_samples() as f64 / lo.layout.sample_rate_hz,
+            lo.layout.sample_rate_hz,
+        ),
+    ))
 }
 
 fn run_sim_case(
@@ -731,19 +768,7 @@ fn run_sim_case(
     let score = |model: ReplayModel| -> anyhow::Result<CaseResult> {
         let d = bed.diagnose(&flight, model, dopts)?;
         let truth = &plan.truth.effects;
-        let (kind_correct, target_correct, param_err) = match plan.case {
-            CaseKind::Single => {
-                let t = &truth[0];
-                match d.verdict.first() {
-                    Some(v) if v.kind == t.kind => {
-                        let tgt = v.target == t.target;
-                        (true, tgt, if tgt { Some(param_error(t, v)) } else { None })
-                    }
-                    _ => (false, false, None),
-                }
-            }
-            _ => (d.verdict.is_empty(), d.verdict.is_empty(), None),
-        };
+        let sc = score_verdict(&plan.case, truth, &d.verdict, &flight);
         Ok(CaseResult {
             index,
             case: plan.case.clone(),
@@ -755,9 +780,10 @@ fn run_sim_case(
                 .map(|(s, t)| format!("sensor delay {:.0} ms on {s}", 1e3 * t)),
             visibility: plan.visibility,
             verdict: d.verdict.clone(),
-            kind_correct,
-            target_correct,
-            param_error: param_err,
+            kind_correct: sc.kind_correct,
+            target_correct: sc.target_correct,
+            target_up_to_indistinguishable: sc.target_up_to_indistinguishable,
+            param_error: sc.param_error,
             shrink: d.shrink,
             no_candidate_closes_it: d.no_candidate_closes_it,
             notes: d.notes.clone(),
@@ -834,12 +860,13 @@ impl SimBenchReport {
 
 /// `xflex gap bench --truth sim`: the Sim-truth benchmark with about `cases` cases (one sixth
 /// "none", at least 2; one sensor-delay out-of-library case; the rest spread over the kinds the
-/// Sim carries), every case diagnosed with the linear model and against the piloted replay.
-/// Prints the table, writes the report as JSON to `json`; exit code 1 when an acceptance
+/// Sim carries), flown through `mixer`, every case diagnosed with the linear model and against
+/// the piloted replay. Prints the table, writes the report as JSON to `json`; exit code 1 when an acceptance
 /// threshold fails on the piloted-replay diagnoses or the linear-model "none" flights.
 pub fn sim_bench_command(
     cases: usize,
     seed: u64,
+    mixer: TruthMixer,
     json: Option<&std::path::Path>,
 ) -> anyhow::Result<i32> {
     use anyhow::Context;
@@ -850,10 +877,15 @@ pub fn sim_bench_command(
         per_kind,
         none_cases,
         piloted_every: 1,
+        sim: SimTruthOptions {
+            mixer,
+            ..SimTruthOptions::default()
+        },
         ..SimBenchOptions::default()
     };
     eprintln!(
-        "[gap] bench --truth sim: {} single-effect, {none_cases} none, 1 out-of-library case",
+        "[gap] bench --truth sim: {} single-effect, {none_cases} none, 1 out-of-library case \
+         ({mixer:?} mixer)",
         per_kind * SIM_KINDS.len()
     );
     let rep = run_sim_bench(&opts)?;
