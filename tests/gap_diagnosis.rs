@@ -545,3 +545,75 @@ fn sim_truth_benchmark_meets_acceptance_against_the_piloted_replay() {
     assert!(f.is_empty(), "piloted acceptance failures: {f:?}");
     assert!(r.summary.none_false_positives <= r.summary.none_cases.div_ceil(10));
 }
+
+/// With the vehicle's own mixer the six pitch surfaces get the same waveform (config/x56
+/// vehicle.toml `[mixer]`: pitch only, fixed gains) and WF3L/WF4L the same roll waveform, so a
+/// resonance driven by one of them (an `unmodelled_mode`, whose output gains are free) cannot be
+/// told from one driven by another; the report says so. WF3R/WF4R also carry yaw with gains of
+/// different sign and are not proportional to anything; an actuator effect's output pattern is
+/// the model's own, so its target never is ambiguous this way.
+#[test]
+fn proportional_commands_make_a_resonance_target_indistinguishable() {
+    use xflex::gap::diagnose::indistinguishable_targets;
+    let flight = sim_none_flight();
+    let mode = |t: &str| Effect::new(EffectKind::UnmodelledMode, t, vec![5.0, 0.05]);
+    let mut pitch = indistinguishable_targets(flight, &mode("WF2L"));
+    pitch.sort();
+    assert_eq!(pitch, ["BFL", "BFR", "WF1L", "WF1R", "WF2R"]);
+    assert_eq!(indistinguishable_targets(flight, &mode("WF3L")), ["WF4L"]);
+    assert!(indistinguishable_targets(flight, &mode("WF4R")).is_empty());
+    let fp = Effect::new(EffectKind::Freeplay, "WF2L", vec![0.01]);
+    assert!(indistinguishable_targets(flight, &fp).is_empty());
+}
+
+/// Sensor effects on the piloted path act on the Sim's outputs (DiagnoseOptions::sensor_offset):
+/// a scale on Nz, whose Sim value differs most from the linear model's, is closed to the noise.
+/// Before, the scale acted on the linear model's Nz and left 5.4 % of Nz's held-out excess
+/// (shrink 0.946, Sim-truth benchmark seed 6, case 15).
+#[test]
+fn sim_truth_sensor_scale_on_nz_is_closed_to_the_noise() {
+    let bed = sim_bed();
+    let truth = Effect::new(EffectKind::SensorScale, "Nz", vec![1.12]);
+    let t = SimTruth {
+        effects: vec![truth.clone()],
+        sensor_delay: None,
+    };
+    let flight = bed.fly(&t, 41, "scale").expect("Sim flight");
+    let d = bed
+        .diagnose(&flight, ReplayModel::Piloted, &DiagnoseOptions::default())
+        .expect("diagnosis");
+    let v = d.verdict.first().unwrap_or_else(|| panic!("{:?}", d.notes));
+    assert_eq!((v.kind, v.target.as_str()), (truth.kind, "Nz"));
+    // The scale is linear in the data: its least-squares estimate is noise-limited; 3 % of the
+    // departure is ten times what the 100 Hz benchmark flights show (0.3 %).
+    let e = param_error(&truth, v);
+    assert!(e <= 0.03, "estimate {:?} (error {e:.4})", v.params);
+    let ch = d.channels.iter().find(|c| c.name == "Nz").expect("Nz");
+    let left = (ch.after_nmse - 1.0) / (ch.before_nmse - 1.0);
+    assert!(left < 0.01, "Nz keeps {:.2} % of its excess", 100.0 * left);
+    assert!(!d.no_candidate_closes_it, "{:?}", d.notes);
+}
+
+/// A telemetry delay on one sensor is outside the library (`transport_delay` acts on inputs):
+/// the closest library effect (a sensor low-pass) lowers the gap a lot but leaves a large share
+/// of the channel's excess far above its floor, and the diagnosis must say that no candidate
+/// closes it (issue 6: "says that no candidate closes it, instead of forcing a wrong answer").
+#[test]
+fn sim_truth_sensor_delay_is_flagged_as_not_closed() {
+    let bed = sim_bed();
+    let t = SimTruth {
+        effects: Vec::new(),
+        sensor_delay: Some(("q".into(), 0.06)),
+    };
+    let flight = bed.fly(&t, 43, "delay").expect("Sim flight");
+    let d = bed
+        .diagnose(&flight, ReplayModel::Piloted, &DiagnoseOptions::default())
+        .expect("diagnosis");
+    assert!(d.no_candidate_closes_it, "{:?} {:?}", d.verdict, d.notes);
+    let note = d
+        .notes
+        .iter()
+        .find(|n| n.starts_with("no candidate closes it"))
+        .expect("the note");
+    assert!(note.contains("q ("), "localized on q: {note}");
+}

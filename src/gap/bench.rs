@@ -280,6 +280,35 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     })
 }
 
+/// One progress line on stderr for a finished case: `[gap] LABEL: case K/N (truth) -> verdict,
+/// time`, so a benchmark of many minutes shows where it is.
+pub fn report_case_progress(label: &str, done: usize, total: usize, r: &CaseResult) {
+    let names = |list: &[Effect]| {
+        if list.is_empty() {
+            "none".to_string()
+        } else {
+            list.iter()
+                .map(|e| format!("{} {}", e.kind.name(), e.target))
+                .collect::<Vec<_>>()
+                .join(" + ")
+        }
+    };
+    let truth = match &r.out_of_library {
+        Some(o) => o.clone(),
+        None => names(&r.truth),
+    };
+    eprintln!(
+        "[gap] {label}: case {done}/{total} ({truth}) -> {}{} in {:.1} s",
+        names(&r.verdict),
+        if r.no_candidate_closes_it {
+            ", no candidate closes it"
+        } else {
+            ""
+        },
+        r.time_s
+    );
+}
+
 /// How a case's verdict scores against its truth (see [`CaseResult`]'s fields).
 pub struct VerdictScore {
     /// Top-1 kind correct (single), all truths found (two), empty verdict (none and
@@ -682,7 +711,11 @@ pub fn run_bench_on(
                     break;
                 }
                 match run_case(&prep, opts_case, i, &plan[i]) {
-                    Ok(r) => results.lock().expect("results").push(r),
+                    Ok(r) => {
+                        let mut all = results.lock().expect("results");
+                        report_case_progress("bench", all.len() + 1, plan.len(), &r);
+                        all.push(r);
+                    }
                     Err(e) => errors
                         .lock()
                         .expect("errors")

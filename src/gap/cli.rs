@@ -231,6 +231,7 @@ pub fn run_diagnosis(
                 modal: &modal,
                 noise_rms,
                 opts: &opts,
+                progress: Some(&|m: &str| progress(&format!("  {m}"))),
             })?;
             (
                 out.diagnosis,

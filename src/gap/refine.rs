@@ -72,6 +72,8 @@ pub struct PilotedInputs<'a> {
     /// The diagnosis' options; `base_effects` the vehicle's own
     /// ([`super::replay::vehicle_base_effects`]).
     pub opts: &'a DiagnoseOptions,
+    /// Called with a line at each stage (the command line's progress), if given.
+    pub progress: Option<&'a (dyn Fn(&str) + Sync)>,
 }
 
 /// A diagnosis against the piloted replay and what the report needs from it.
@@ -107,6 +109,34 @@ pub fn diagnose_piloted(inp: &PilotedInputs) -> anyhow::Result<PilotedDiagnosis>
     };
     let mut diagnosis = diagnose_modal(inp.modal, &data, inp.noise_rms, &opts)?;
     let t = std::time::Instant::now();
+    if let Some(p) = inp.progress {
+        let carried = diagnosis
+            .verdict
+            .iter()
+            .filter(|e| sim_carries(e.kind))
+            .count();
+        p(&format!(
+            "fast selection done in {:.1} s ({}); {}",
+            diagnosis.time_s,
+            if diagnosis.verdict.is_empty() {
+                "nothing named".to_string()
+            } else {
+                diagnosis
+                    .verdict
+                    .iter()
+                    .map(|e| format!("{} {}", e.kind.name(), e.target))
+                    .collect::<Vec<_>>()
+                    .join(" + ")
+            },
+            if carried > 0 {
+                format!("refitting {carried} effect(s) with the piloted Sim flying them")
+            } else if diagnosis.no_candidate_closes_it {
+                "flying the Sim-carried candidates (rescue)".to_string()
+            } else {
+                "no Sim refit needed".to_string()
+            }
+        ));
+    }
     let r = PilotedRefinement {
         vehicle: inp.vehicle,
         flight: inp.flight,

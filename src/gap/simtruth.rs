@@ -54,8 +54,8 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use super::bench::{
-    per_kind_rows, score_verdict, summarize, table_text, BenchSummary, CaseKind, CaseResult,
-    KindRow, SimBenchOptions,
+    per_kind_rows, report_case_progress, score_verdict, summarize, table_text, BenchSummary,
+    CaseKind, CaseResult, KindRow, SimBenchOptions,
 };
 use super::diagnose::{diagnose_modal, DiagnoseOptions, Diagnosis};
 use super::effects::{delay, lowpass_foh, resonance, Effect, EffectKind, ModalModel};
@@ -478,6 +478,7 @@ impl SimTruthBed {
                 modal: &self.modal,
                 noise_rms: &self.noise,
                 opts: &opts,
+                progress: None,
             })?
             .diagnosis;
             return Ok(d);
@@ -685,7 +686,12 @@ pub fn run_sim_bench(opts: &SimBenchOptions) -> anyhow::Result<SimBenchReport> {
                     break;
                 }
                 match run_sim_case(&bed, &dopts, opts.seed, i, &plan[i]) {
-                    Ok(r) => results.lock().expect("results").push(r),
+                    Ok(r) => {
+                        let mut all = results.lock().expect("results");
+                        let shown = r.1.as_ref().unwrap_or(&r.0);
+                        report_case_progress("bench --truth sim", all.len() + 1, plan.len(), shown);
+                        all.push(r);
+                    }
                     Err(e) => errors
                         .lock()
                         .expect("errors")
@@ -725,14 +731,18 @@ pub fn run_sim_bench(opts: &SimBenchOptions) -> anyhow::Result<SimBenchReport> {
     })
 }
 
-/// The timing case on the piloted path: a ~120 s flight at 200 Hz
-/// ([`SynthOptions::long_flight`] on the stick axes) flown by the Sim with 0.55 deg of freeplay
+/// The timing case on the piloted path: a 120 s flight at 200 Hz
+/// ([`SynthOptions::long_flight`] on the three stick axes with 20 s multisines: 4 x 20 s + a 16 s
+/// sweep + 2 x 4.5 s of doublets + 7 x 2 s gaps + 1 s) flown by the Sim with 0.55 deg of freeplay
 /// on WF4L, diagnosed against the piloted replay on all threads as `xflex gap` does (the
 /// piloted replay, the fast selection, the refinement on the Sim; the model is built before the
 /// clock starts, 0.2 s in `xflex gap`). Returns the wall time, s, and (duration s, rate Hz).
 fn time_long_piloted_flight(opts: &SimBenchOptions) -> anyhow::Result<(f64, (f64, f64))> {
     let lo = SimTruthOptions {
-        layout: SynthOptions::long_flight(),
+        layout: SynthOptions {
+            multisine_period_s: 20.0,
+            ..SynthOptions::long_flight()
+        },
         ..opts.sim.clone()
     };
     let bed = SimTruthBed::new(&lo)?;
