@@ -1155,6 +1155,19 @@ fn fit(ctx: &Ctx, cur: &Current, r: &DMatrix<f64>, c: &Cand) -> Vec<f64> {
     }
 }
 
+/// Whether a fitted `sensor_bandwidth` cutoff sits at the top of its search range (0.45 of the
+/// sample rate `fs_hz`): a low-pass at the Nyquist edge is not identified by the data (the
+/// sampling and the held commands dominate there), and on the piloted path it fitted the fast
+/// simulator's error about a transport delay's high-frequency response on Nz (Sim-truth
+/// flights: `sensor_bandwidth Nz 45 Hz` at 100 Hz next to a correct delay, which it then biased
+/// 12 % low). Such a fit is not named.
+fn pinned_at_nyquist_edge(kind: EffectKind, params: &[f64], fs_hz: f64) -> bool {
+    kind == EffectKind::SensorBandwidth
+        && params
+            .first()
+            .is_some_and(|&f| f >= 0.95 * 0.45 * fs_hz)
+}
+
 /// Number of free parameters a candidate spends (for AIC/BIC).
 fn n_params(kind: EffectKind, n_channels: usize) -> f64 {
     match kind {
@@ -1455,7 +1468,10 @@ pub fn diagnose_modal(
                 z,
                 improvement: dj / n_ho,
                 screen: c.screen,
-                significant: pv < level && bic > 0.0 && dj >= opts.min_step_close * excess,
+                significant: pv < level
+                    && bic > 0.0
+                    && dj >= opts.min_step_close * excess
+                    && !pinned_at_nyquist_edge(c.kind, &c2.params, 1.0 / modal.dt_s),
             });
             if pv < level && bic > 0.0 && dj < opts.min_step_close * excess && debug {
                 eprintln!(

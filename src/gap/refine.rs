@@ -29,28 +29,16 @@ use super::replay::{
 use super::FlightData;
 use crate::config::vehicle::VehicleConfig;
 
-/// What a refinement needs: the flight, its trim and the diagnosis' inputs.
-pub struct PilotedRefinement<'a> {
-    /// The vehicle the piloted replay flies.
-    pub vehicle: &'a VehicleConfig,
-    /// The flight (absolute values).
-    pub flight: &'a FlightData,
-    /// The trim the perturbations are about.
-    pub trim: &'a TrimReference,
-    /// The flight as perturbations about `trim`.
-    pub pert: &'a FlightData,
-    /// The nominal piloted replay as perturbations (flight column order).
-    pub piloted_pert: &'a DMatrix<f64>,
-    /// The diagnosis' fast simulator.
-    pub modal: &'a ModalModel,
-    /// The fast simulator's base run (the base effects) on `pert`, flight column order.
-    pub fast_base: &'a DMatrix<f64>,
+/// What a refinement needs: the diagnosis' inputs, the fast base run, the re-referenced flight
+/// and the options the selection ran with.
+struct PilotedRefinement<'a> {
+    inp: &'a PilotedInputs<'a>,
+    /// The fast simulator's base run (the base effects) on `inp.pert`, flight column order.
+    fast_base: &'a DMatrix<f64>,
     /// The re-referenced flight the diagnosis ran on.
-    pub data: &'a FlightData,
-    /// Noise RMS per output column of `data`.
-    pub noise_rms: &'a [f64],
-    /// The diagnosis' options (with the base effects).
-    pub opts: &'a DiagnoseOptions,
+    data: &'a FlightData,
+    /// The diagnosis' options (with the base effects and the sensor offset).
+    opts: &'a DiagnoseOptions,
 }
 
 /// What [`diagnose_piloted`] needs: a flight, its trim and the nominal piloted replay.
@@ -93,8 +81,8 @@ pub struct PilotedDiagnosis {
 /// benchmark run it: the flight re-referenced to the replay
 /// ([`super::replay::rereference_to_piloted`]), the fast selection with the vehicle's own
 /// actuator effects as base, then the verdict's Sim-carried effects refitted on the Sim
-/// ([`PilotedRefinement::refine`]) or, when nothing was named, the rescue
-/// ([`PilotedRefinement::rescue`]).
+/// (the module doc) or, when nothing was named, the rescue (the Sim-carried candidates
+/// that closed too little in the fast simulator, flown by the Sim).
 pub fn diagnose_piloted(inp: &PilotedInputs) -> anyhow::Result<PilotedDiagnosis> {
     let t_all = std::time::Instant::now();
     let fast_base = fast_outputs(inp.modal, &inp.opts.base_effects, inp.pert)?;
@@ -138,15 +126,9 @@ pub fn diagnose_piloted(inp: &PilotedInputs) -> anyhow::Result<PilotedDiagnosis>
         ));
     }
     let r = PilotedRefinement {
-        vehicle: inp.vehicle,
-        flight: inp.flight,
-        trim: inp.trim,
-        pert: inp.pert,
-        piloted_pert: inp.piloted_pert,
-        modal: inp.modal,
+        inp,
         fast_base: &fast_base,
         data: &data,
-        noise_rms: inp.noise_rms,
         opts: &opts,
     };
     let threads = opts.threads;
@@ -196,6 +178,8 @@ struct Trial {
     log_factor: f64,
     cost: f64,
     prediction: Option<Prediction>,
+    /// The Sim's replay the prediction was made from.
+    replay: Option<DMatrix<f64>>,
 }
 
 impl PilotedRefinement<'_> {
@@ -203,13 +187,30 @@ impl PilotedRefinement<'_> {
     /// of `verdict`: in the re-referenced frame (simulator output order), and as perturbation
     /// outputs of the flight (its column order, for the report's "after").
     fn predict(&self, act: &[Effect], verdict: &[Effect]) -> anyhow::Result<Prediction> {
-        // The Sim flies its effects (none: the nominal replay, already flown).
-        let rp = if act.is_empty() {
-            self.piloted_pert.clone()
+        let rp = self.replay_of(act)?;
+        self.predict_from(rp, act, verdict)
+    }
+
+    /// The Sim flying `act` (none: the nominal replay, already flown), as perturbation outputs
+    /// of the flight (its column order).
+    fn replay_of(&self, act: &[Effect]) -> anyhow::Result<DMatrix<f64>> {
+        Ok(if act.is_empty() {
+            self.inp.piloted_pert.clone()
         } else {
-            let rp = replay_piloted_with(self.vehicle, self.flight, act)?;
-            self.trim.output_perturbation(self.flight, &rp.outputs)
-        };
+            let rp = replay_piloted_with(self.inp.vehicle, self.inp.flight, act)?;
+            self.inp
+                .trim
+                .output_perturbation(self.inp.flight, &rp.outputs)
+        })
+    }
+
+    /// [`PilotedRefinement::predict`] from the Sim's replay `rp` of `act`.
+    fn predict_from(
+        &self,
+        rp: DMatrix<f64>,
+        act: &[Effect],
+        verdict: &[Effect],
+    ) -> anyhow::Result<Prediction> {
         let base = &self.opts.base_effects;
         let fold = |list: &[Effect]| {
             list.iter()
@@ -232,44 +233,60 @@ impl PilotedRefinement<'_> {
         if !structural.is_empty() {
             let mut with_list = act.to_vec();
             with_list.extend(structural);
-            let with = fast_outputs(self.modal, &fold(&with_list), self.pert)?;
-            let without = fast_outputs(self.modal, &fold(act), self.pert)?;
+            let with = fast_outputs(self.inp.modal, &fold(&with_list), self.inp.pert)?;
+            let without = fast_outputs(self.inp.modal, &fold(act), self.inp.pert)?;
             after += with - without;
         }
         let sensors: Vec<Effect> = verdict.iter().filter(|e| is_sensor(e)).cloned().collect();
         if !sensors.is_empty() {
-            let y = to_simulator_order(self.modal, self.pert, &after).map(|v| {
+            let y = to_simulator_order(self.inp.modal, self.inp.pert, &after).map(|v| {
                 if v.is_finite() {
                     v
                 } else {
                     0.0
                 }
             });
-            let y = self.modal.apply_sensor_effects(&sensors, &y)?;
-            for (i, name) in self.modal.output_names.iter().enumerate() {
-                if let Some(c) = self.pert.output_index(name) {
+            let y = self.inp.modal.apply_sensor_effects(&sensors, &y)?;
+            for (i, name) in self.inp.modal.output_names.iter().enumerate() {
+                if let Some(c) = self.inp.pert.output_index(name) {
                     after.set_column(c, &y.column(i));
                 }
             }
         }
         let y = to_simulator_order(
-            self.modal,
-            self.pert,
-            &(self.fast_base + &after - self.piloted_pert),
+            self.inp.modal,
+            self.inp.pert,
+            &(self.fast_base + &after - self.inp.piloted_pert),
         );
         Ok((y, after))
     }
 
     /// Training cost and prediction of flying `act` (the rest of `verdict` by the fast
     /// simulator); an infinite cost when the replay fails.
-    fn flown(&self, act: &[Effect], verdict: &[Effect]) -> (f64, Option<Prediction>) {
-        match self.predict(act, verdict) {
-            Ok(pred) => {
-                let c = training_cost(self.modal, self.data, self.noise_rms, self.opts, &pred.0)
-                    .unwrap_or(f64::INFINITY);
-                (c, Some(pred))
+    fn flown(&self, act: &[Effect], verdict: &[Effect]) -> Trial {
+        let flown = self
+            .replay_of(act)
+            .and_then(|rp| Ok((self.predict_from(rp.clone(), act, verdict)?, rp)));
+        let (cost, prediction, replay) = match flown {
+            Ok((pred, rp)) => {
+                let c = training_cost(
+                    self.inp.modal,
+                    self.data,
+                    self.inp.noise_rms,
+                    self.opts,
+                    &pred.0,
+                )
+                .unwrap_or(f64::INFINITY);
+                (c, Some(pred), Some(rp))
             }
-            Err(_) => (f64::INFINITY, None),
+            Err(_) => (f64::INFINITY, None, None),
+        };
+        Trial {
+            start: 0,
+            log_factor: 0.0,
+            cost,
+            prediction,
+            replay,
         }
     }
 
@@ -282,11 +299,7 @@ impl PilotedRefinement<'_> {
     /// away (control law off), and the later manoeuvres fly from a state the linear fast
     /// simulator's prediction does not reach: measured, the fast candidate closed 14.8 % of the
     /// excess. Returns the refined "after" outputs when it names one.
-    pub fn rescue(
-        &self,
-        diag: &mut Diagnosis,
-        threads: usize,
-    ) -> anyhow::Result<Option<DMatrix<f64>>> {
+    fn rescue(&self, diag: &mut Diagnosis, threads: usize) -> anyhow::Result<Option<DMatrix<f64>>> {
         if !diag.verdict.is_empty() || !diag.no_candidate_closes_it {
             return Ok(None);
         }
@@ -307,7 +320,7 @@ impl PilotedRefinement<'_> {
             let Some((after, y)) = self.refine_with_prediction(&mut trial, threads)? else {
                 continue;
             };
-            let j = training_cost(self.modal, self.data, self.noise_rms, self.opts, &y)?;
+            let j = training_cost(self.inp.modal, self.data, self.inp.noise_rms, self.opts, &y)?;
             if best.as_ref().is_none_or(|b| j < b.3) {
                 best = Some((trial, after, y, j));
             }
@@ -318,9 +331,15 @@ impl PilotedRefinement<'_> {
         // Held-out: the Sim-flown candidate must close enough of the excess. With no effect
         // flown the prediction is the fast base run itself.
         let base_y = self.fast_base_in_simulator_order();
-        let (j_base, n_ho) =
-            heldout_cost(self.modal, self.data, self.noise_rms, self.opts, &base_y)?;
-        let (j_after, _) = heldout_cost(self.modal, self.data, self.noise_rms, self.opts, &y)?;
+        let (j_base, n_ho) = heldout_cost(
+            self.inp.modal,
+            self.data,
+            self.inp.noise_rms,
+            self.opts,
+            &base_y,
+        )?;
+        let (j_after, _) =
+            heldout_cost(self.inp.modal, self.data, self.inp.noise_rms, self.opts, &y)?;
         let excess = (j_base - n_ho).max(0.0);
         let closes = if excess > 0.0 {
             (j_base - j_after) / excess
@@ -360,11 +379,7 @@ impl PilotedRefinement<'_> {
     /// its held-out figures (the notes say what changed); returns the model's perturbation
     /// outputs with the refined verdict (flight column order). `None`: no such effect in the
     /// verdict, `diag` left as it is.
-    pub fn refine(
-        &self,
-        diag: &mut Diagnosis,
-        threads: usize,
-    ) -> anyhow::Result<Option<DMatrix<f64>>> {
+    fn refine(&self, diag: &mut Diagnosis, threads: usize) -> anyhow::Result<Option<DMatrix<f64>>> {
         Ok(self
             .refine_with_prediction(diag, threads)?
             .map(|(after, _)| after))
@@ -382,7 +397,7 @@ impl PilotedRefinement<'_> {
             return Ok(None);
         }
         let mut verdict = diag.verdict.clone();
-        let mut last: Option<Prediction> = None;
+        let mut last: Option<(Prediction, DMatrix<f64>)> = None;
         for i in 0..verdict.len() {
             let e = verdict[i].clone();
             if !sim_carries(e.kind) {
@@ -417,12 +432,10 @@ impl PilotedRefinement<'_> {
                 act.push(t.clone());
                 let mut v = verdict.clone();
                 v[i] = t;
-                let (cost, prediction) = self.flown(&act, &v);
                 Trial {
                     start: *s,
                     log_factor: *lf,
-                    cost,
-                    prediction,
+                    ..self.flown(&act, &v)
                 }
             };
             let mut trials: Vec<Trial> = Vec::new();
@@ -438,6 +451,7 @@ impl PilotedRefinement<'_> {
                 for (k, t) in trials.iter_mut().enumerate() {
                     if Some(k) != best {
                         t.prediction = None;
+                        t.replay = None;
                     }
                 }
             };
@@ -509,28 +523,81 @@ impl PilotedRefinement<'_> {
                 best.cost,
                 n_flown
             ));
-            last = best.prediction.take();
+            last = best.prediction.take().zip(best.replay.take());
             verdict[i] = best_effect;
         }
         // The last refined effect's best trial flew the whole refined verdict.
-        let (y, after) = match last {
+        let act: Vec<Effect> = verdict
+            .iter()
+            .filter(|e| sim_carries(e.kind))
+            .cloned()
+            .collect();
+        let ((mut y, mut after), rp) = match last {
             Some(p) => p,
             None => {
-                let act: Vec<Effect> = verdict
-                    .iter()
-                    .filter(|e| sim_carries(e.kind))
-                    .cloned()
-                    .collect();
-                self.predict(&act, &verdict)?
+                let rp = self.replay_of(&act)?;
+                (self.predict_from(rp.clone(), &act, &verdict)?, rp)
             }
         };
+        // Backward elimination: an effect the fast selection added next to a Sim-carried one
+        // can be fitting what the fast simulator got wrong about that one (a sensor low-pass at
+        // the Nyquist edge of Nz after a transport delay, measured on Sim-truth flights). With
+        // the Sim-refitted effects flown, each other effect must still close at least
+        // `min_step_close` of the held-out excess that would remain without it.
+        let (mut j_with, n_ho) =
+            heldout_cost(self.inp.modal, self.data, self.inp.noise_rms, self.opts, &y)?;
+        let mut k = 0;
+        while k < verdict.len() {
+            if sim_carries(verdict[k].kind) {
+                k += 1;
+                continue;
+            }
+            let mut without = verdict.clone();
+            without.remove(k);
+            let (y2, after2) = self.predict_from(rp.clone(), &act, &without)?;
+            let (j_wo, _) = heldout_cost(
+                self.inp.modal,
+                self.data,
+                self.inp.noise_rms,
+                self.opts,
+                &y2,
+            )?;
+            let excess = (j_wo - n_ho).max(0.0);
+            let closes = if excess > 0.0 {
+                (j_wo - j_with) / excess
+            } else {
+                0.0
+            };
+            if closes < self.opts.min_step_close {
+                notes.push(format!(
+                    "dropped after the refinement: {} on `{}` {:?} closes {:.1} % of the \
+                     held-out excess left without it (< {:.0} %) once the Sim flies the rest",
+                    verdict[k].kind.name(),
+                    verdict[k].target,
+                    verdict[k].params.iter().take(2).collect::<Vec<_>>(),
+                    100.0 * closes,
+                    100.0 * self.opts.min_step_close
+                ));
+                verdict = without;
+                (y, after, j_with) = (y2, after2, j_wo);
+            } else {
+                k += 1;
+            }
+        }
         diag.model_effects = verdict
             .iter()
             .fold(self.opts.base_effects.clone(), |acc, e| {
                 with_effect(&acc, e)
             });
         diag.verdict = verdict;
-        regap(self.modal, self.data, self.noise_rms, self.opts, &y, diag)?;
+        regap(
+            self.inp.modal,
+            self.data,
+            self.inp.noise_rms,
+            self.opts,
+            &y,
+            diag,
+        )?;
         diag.notes.extend(notes);
         Ok(Some((after, y)))
     }
@@ -538,7 +605,7 @@ impl PilotedRefinement<'_> {
     /// The fast base run in the re-referenced frame (simulator output order): what reproduces
     /// the piloted replay there (the prediction with no effect flown).
     fn fast_base_in_simulator_order(&self) -> DMatrix<f64> {
-        to_simulator_order(self.modal, self.pert, self.fast_base)
+        to_simulator_order(self.inp.modal, self.inp.pert, self.fast_base)
     }
 }
 
