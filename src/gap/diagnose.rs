@@ -1162,10 +1162,7 @@ fn fit(ctx: &Ctx, cur: &Current, r: &DMatrix<f64>, c: &Cand) -> Vec<f64> {
 /// flights: `sensor_bandwidth Nz 45 Hz` at 100 Hz next to a correct delay, which it then biased
 /// 12 % low). Such a fit is not named.
 fn pinned_at_nyquist_edge(kind: EffectKind, params: &[f64], fs_hz: f64) -> bool {
-    kind == EffectKind::SensorBandwidth
-        && params
-            .first()
-            .is_some_and(|&f| f >= 0.95 * 0.45 * fs_hz)
+    kind == EffectKind::SensorBandwidth && params.first().is_some_and(|&f| f >= 0.95 * 0.45 * fs_hz)
 }
 
 /// Number of free parameters a candidate spends (for AIC/BIC).
