@@ -204,8 +204,8 @@ pub struct PilotedBaseline<'a> {
 
 /// The effect diagnosis ([`crate::gap::diagnose::diagnose_modal`]) on the perturbation flight,
 /// against the linear model or, with `piloted`, against the piloted replay; with the augmented
-/// model's perturbation outputs for the "after" gap (the piloted replay plus the verdict's
-/// change in the fast simulator, or the fast simulator with the verdict).
+/// model's perturbation outputs for the "after" gap (the piloted Sim flying the verdict,
+/// [`crate::gap::refine::diagnose_piloted`], or the fast simulator with the verdict).
 pub fn run_diagnosis(
     base: &StateSpace,
     flight: &FlightData,
@@ -216,7 +216,7 @@ pub fn run_diagnosis(
     use crate::gap::effects::ModalModel;
     use crate::gap::replay::fast_outputs;
     let modal = ModalModel::new(base, flight.dt_s())?;
-    let (d, refined_after, fast_base, refine_s) = match &piloted {
+    let (d, refined_after, refine_s) = match &piloted {
         Some(p) => {
             let opts = DiagnoseOptions {
                 base_effects: p.base_effects.clone(),
@@ -233,16 +233,10 @@ pub fn run_diagnosis(
                 opts: &opts,
                 progress: Some(&|m: &str| progress(&format!("  {m}"))),
             })?;
-            (
-                out.diagnosis,
-                out.refined_after,
-                Some(out.fast_base),
-                out.refine_s,
-            )
+            (out.diagnosis, out.refined_after, out.refine_s)
         }
         None => (
             diagnose_modal(&modal, flight, noise_rms, &DiagnoseOptions::default())?,
-            None,
             None,
             0.0,
         ),
@@ -296,18 +290,11 @@ pub fn run_diagnosis(
             ""
         }
     ));
-    let after_outputs = if d.verdict.is_empty() {
-        None
-    } else if let Some(a) = refined_after {
-        Some(a)
-    } else {
-        Some(match (&piloted, &fast_base) {
-            (Some(p), Some(without)) => {
-                let with = fast_outputs(&modal, &d.model_effects, flight)?;
-                p.outputs + (with - without)
-            }
-            _ => fast_outputs(&modal, &d.verdict, flight)?,
-        })
+    // Against the piloted replay the diagnosis returns them (the Sim flying the verdict).
+    let after_outputs = match refined_after {
+        Some(a) => Some(a),
+        None if d.verdict.is_empty() => None,
+        None => Some(fast_outputs(&modal, &d.verdict, flight)?),
     };
     Ok(Some(DiagnosisSummary {
         verdict,

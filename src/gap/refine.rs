@@ -68,11 +68,9 @@ pub struct PilotedInputs<'a> {
 pub struct PilotedDiagnosis {
     /// The diagnosis (verdict refined on the Sim).
     pub diagnosis: Diagnosis,
-    /// The model's perturbation outputs with the refined verdict (flight column order), when
-    /// the refinement or the rescue flew it.
+    /// The model's perturbation outputs with the verdict (flight column order): the Sim flying
+    /// its Sim-carried effects, the rest added; `None` when nothing was named.
     pub refined_after: Option<DMatrix<f64>>,
-    /// The fast simulator's base run on the perturbation flight (flight column order).
-    pub fast_base: DMatrix<f64>,
     /// Wall time of the refinement and rescue on the Sim, s.
     pub refine_s: f64,
 }
@@ -147,7 +145,6 @@ pub fn diagnose_piloted(inp: &PilotedInputs) -> anyhow::Result<PilotedDiagnosis>
     Ok(PilotedDiagnosis {
         diagnosis,
         refined_after,
-        fast_base,
         refine_s,
     })
 }
