@@ -827,7 +827,7 @@ fn sensed(
 
 /// [`ModalModel::simulate`] with the sensor effects acting on the outputs shifted by
 /// `offset` ([`DiagnoseOptions::sensor_offset`]).
-pub fn simulate_offset(
+fn simulate_offset(
     m: &ModalModel,
     effects: &[Effect],
     u: &DMatrix<f64>,

@@ -22,7 +22,7 @@ use nalgebra::DMatrix;
 use super::diagnose::{
     diagnose_modal, heldout_cost, regap, training_cost, with_effect, DiagnoseOptions, Diagnosis,
 };
-use super::effects::{Effect, EffectKind, ModalModel};
+use super::effects::{Effect, EffectKind, ModalModel, TargetFamily};
 use super::replay::{
     fast_outputs, replay_piloted_with, rereference_to_piloted, sim_carries, TrimReference,
 };
@@ -213,12 +213,7 @@ impl PilotedRefinement<'_> {
             list.iter()
                 .fold(base.clone(), |acc, e| with_effect(&acc, e))
         };
-        let is_sensor = |e: &Effect| {
-            matches!(
-                e.kind,
-                EffectKind::SensorScale | EffectKind::SensorBias | EffectKind::SensorBandwidth
-            )
-        };
+        let is_sensor = |e: &Effect| e.kind.family() == TargetFamily::Sensor;
         // The rest of the verdict but the sensor effects (mode and resonance effects) as the
         // fast simulator's change; the sensor effects then act on the Sim's outputs.
         let structural: Vec<Effect> = verdict
